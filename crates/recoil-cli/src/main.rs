@@ -1,0 +1,367 @@
+//! `recoil`: the command-line tool. It only wires the library's pieces together; every
+//! command that reports something takes `--json` for stable machine-readable output.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use recoil::library::{Library, Motion};
+use recoil::motion::bvh::{Bvh, write_clip};
+use recoil::motion::retarget::{JointMap, RetargetOptions, import};
+use recoil::motion::{Clip, HeadingFrame};
+use recoil::render::{FilmstripOptions, filmstrip_png};
+use recoil::{Body, Character};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Physically based hit reactions for game characters.
+#[derive(Parser)]
+#[command(name = "recoil", version, about)]
+struct Cli {
+    /// Load the reaction library from this folder (holding library.toml) instead of the
+    /// embedded one.
+    #[arg(long, global = true, value_name = "DIR")]
+    library: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the library's reaction entries (both mirrors) and base motions.
+    Library {
+        /// Also print the character model: bodies, shapes, masses, inertia, joint limits.
+        #[arg(long)]
+        character: bool,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Retarget a BVH file onto the character and write it as BVH.
+    Import {
+        /// The BVH file to import.
+        file: PathBuf,
+        /// Joint map (TOML; character joint → source joint). Default: CMU/cgspeed names, or the
+        /// character's own names for a file recoil exported.
+        #[arg(long, value_name = "MAP.toml")]
+        map: Option<PathBuf>,
+        /// Metres per source unit (default: the map's `scale`, else inferred from the height).
+        #[arg(long)]
+        scale: Option<f32>,
+        /// Where to write the retargeted BVH.
+        #[arg(long, value_name = "OUT.bvh")]
+        out: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a library clip as BVH on the character skeleton.
+    Export {
+        /// Entry, base motion or opponent motion name.
+        #[arg(long)]
+        clip: String,
+        /// The left↔right mirror image.
+        #[arg(long)]
+        mirror: bool,
+        #[arg(long, value_name = "OUT.bvh")]
+        out: PathBuf,
+    },
+    /// Draw a filmstrip of a clip to PNG.
+    Render {
+        /// Library clip to draw.
+        #[arg(long, conflicts_with = "bvh", required_unless_present = "bvh")]
+        clip: Option<String>,
+        /// Or a BVH file to import and draw.
+        #[arg(long, value_name = "FILE.bvh")]
+        bvh: Option<PathBuf>,
+        /// Joint map for --bvh.
+        #[arg(long, value_name = "MAP.toml", requires = "bvh")]
+        map: Option<PathBuf>,
+        /// The left↔right mirror image.
+        #[arg(long)]
+        mirror: bool,
+        /// Number of evenly spaced frames.
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
+        #[arg(long, value_name = "OUT.png")]
+        out: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let message = format!("{e:#}").replace('\n', " ");
+            eprintln!("recoil: error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load_library(dir: &Option<PathBuf>) -> Result<Library> {
+    Ok(match dir {
+        Some(d) => Library::from_dir(d)?,
+        None => Library::embedded()?,
+    })
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let library = load_library(&cli.library)?;
+    match cli.command {
+        Command::Library { character, json } => cmd_library(&library, character, json),
+        Command::Import {
+            file,
+            map,
+            scale,
+            out,
+            json,
+        } => cmd_import(&library.character, &file, map.as_deref(), scale, &out, json),
+        Command::Export { clip, mirror, out } => {
+            let clip = library.clip(&clip, mirror)?;
+            write_file(&out, write_clip(&clip, &library.character).as_bytes())?;
+            println!(
+                "wrote {} ({} frames, {:.2} s)",
+                out.display(),
+                clip.frame_count(),
+                clip.duration()
+            );
+            Ok(())
+        }
+        Command::Render {
+            clip,
+            bvh,
+            map,
+            mirror,
+            frames,
+            out,
+        } => {
+            let mut clip = match (clip, bvh) {
+                (Some(name), _) => library.clip(&name, mirror)?,
+                (None, Some(file)) => import_file(&library.character, &file, map.as_deref(), None)?,
+                (None, None) => bail!("give --clip NAME or --bvh FILE"),
+            };
+            if mirror && map.is_some() {
+                clip = recoil::motion::mirror_clip(&clip);
+            }
+            let title = format!("{}{}", clip.name, if mirror { " (mirrored)" } else { "" });
+            let options = FilmstripOptions {
+                title: Some(title),
+                ..FilmstripOptions::default()
+            };
+            let png = filmstrip_png(&library.character, &clip, frames, &options)?;
+            write_file(&out, &png)?;
+            println!("wrote {} ({frames} frames of {})", out.display(), clip.name);
+            Ok(())
+        }
+    }
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn import_file(
+    character: &Character,
+    file: &Path,
+    map: Option<&Path>,
+    scale: Option<f32>,
+) -> Result<Clip> {
+    let bvh = Bvh::from_file(file)?;
+    let map = match map {
+        Some(m) => {
+            let text = std::fs::read_to_string(m)
+                .with_context(|| format!("cannot read joint map {}", m.display()))?;
+            Some(JointMap::from_toml(&text, &m.display().to_string())?)
+        }
+        None => None,
+    };
+    let name = file
+        .file_stem()
+        .map_or("imported".into(), |s| s.to_string_lossy().into_owned());
+    let options = RetargetOptions {
+        scale,
+        ..RetargetOptions::default()
+    };
+    import(&bvh, map.as_ref(), character, &options, &name)
+        .with_context(|| file.display().to_string())
+}
+
+fn cmd_import(
+    character: &Character,
+    file: &Path,
+    map: Option<&Path>,
+    scale: Option<f32>,
+    out: &Path,
+    json: bool,
+) -> Result<()> {
+    let clip = import_file(character, file, map, scale)?;
+    write_file(out, write_clip(&clip, character).as_bytes())?;
+    let report = json!({
+        "input": file.display().to_string(),
+        "output": out.display().to_string(),
+        "clip": clip_json(&clip),
+    });
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "wrote {} ({} frames at {} fps, {:.2} s)",
+            out.display(),
+            clip.frame_count(),
+            clip.fps(),
+            clip.duration()
+        );
+    }
+    Ok(())
+}
+
+/// Frames, fps, duration and root travel (metres; forward and lateral in the first frame's
+/// heading frame) of a clip.
+fn clip_json(clip: &Clip) -> Value {
+    let first = clip.poses()[0];
+    let travel = clip.root_travel();
+    let local =
+        HeadingFrame::from_root(first.root_position, first.rotations[0]).to_local_vector(travel);
+    json!({
+        "name": clip.name,
+        "frames": clip.frame_count(),
+        "fps": clip.fps(),
+        "duration_s": clip.duration(),
+        "root_travel_m": travel.length(),
+        "travel_forward_m": local.z,
+        "travel_lateral_m": local.x,
+    })
+}
+
+fn merge(mut base: Value, extra: Value) -> Value {
+    if let (Some(b), Value::Object(e)) = (base.as_object_mut(), extra) {
+        b.extend(e);
+    }
+    base
+}
+
+fn motion_json(m: &Motion) -> Value {
+    merge(
+        clip_json(&m.clip),
+        json!({"name": m.name, "kind": m.kind, "file": m.file, "span_s": m.span_s}),
+    )
+}
+
+fn character_json(c: &Character) -> Value {
+    let bodies: Vec<Value> = Body::ALL
+        .iter()
+        .map(|&b| {
+            let i = b.index();
+            let m = &c.mass_properties[i];
+            json!({
+                "body": b.name(),
+                "joint": b.joint_name(),
+                "parent": b.parent().map(Body::name),
+                "joint_offset_m": c.joint_offsets[i],
+                "shape": c.shapes[i],
+                "mass_kg": m.mass,
+                "center_of_mass_m": m.center_of_mass,
+                "inertia_kg_m2": [m.inertia.x_axis, m.inertia.y_axis, m.inertia.z_axis],
+                "limits_rad": {"min": c.limits[i].min, "max": c.limits[i].max},
+            })
+        })
+        .collect();
+    json!({
+        "total_mass_kg": c.total_mass(),
+        "height_m": c.height,
+        "leg_length_m": c.leg_length,
+        "degrees_of_freedom": 6 + 3 * (recoil::BODY_COUNT - 1),
+        "bodies": bodies,
+    })
+}
+
+fn cmd_library(library: &Library, character: bool, json: bool) -> Result<()> {
+    let entries: Vec<Value> = library
+        .entries
+        .iter()
+        .map(|e| {
+            merge(
+                clip_json(&e.clip),
+                json!({"name": e.name, "strategy": e.strategy, "mirrored": e.mirrored, "file": e.file, "span_s": e.span_s}),
+            )
+        })
+        .collect();
+    let mut report = json!({
+        "entries": entries,
+        "base_motions": library.base_motions.iter().map(motion_json).collect::<Vec<_>>(),
+        "opponent_motions": library.opponent_motions.iter().map(motion_json).collect::<Vec<_>>(),
+    });
+    if character {
+        report["character"] = character_json(&library.character);
+    }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!(
+        "{:<18} {:<14} {:<8} {:>6} {:>5} {:>7} {:>8} {:>8}",
+        "entry", "strategy", "mirrored", "frames", "fps", "dur s", "fwd m", "side m"
+    );
+    for e in &report["entries"].as_array().cloned().unwrap_or_default() {
+        println!(
+            "{:<18} {:<14} {:<8} {:>6} {:>5} {:>7.2} {:>8.2} {:>8.2}",
+            e["name"].as_str().unwrap_or(""),
+            e["strategy"].as_str().unwrap_or(""),
+            if e["mirrored"].as_bool().unwrap_or(false) {
+                "yes"
+            } else {
+                "no"
+            },
+            e["frames"],
+            e["fps"],
+            e["duration_s"].as_f64().unwrap_or(0.0),
+            e["travel_forward_m"].as_f64().unwrap_or(0.0),
+            e["travel_lateral_m"].as_f64().unwrap_or(0.0),
+        );
+    }
+    for (title, key) in [
+        ("base motion", "base_motions"),
+        ("opponent motion", "opponent_motions"),
+    ] {
+        for m in report[key].as_array().cloned().unwrap_or_default() {
+            println!(
+                "{title}: {} ({}), {} frames at {} fps, {:.2} s, travels {:.2} m",
+                m["name"].as_str().unwrap_or(""),
+                m["kind"].as_str().unwrap_or("opponent"),
+                m["frames"],
+                m["fps"],
+                m["duration_s"].as_f64().unwrap_or(0.0),
+                m["root_travel_m"].as_f64().unwrap_or(0.0),
+            );
+        }
+    }
+    if character {
+        let c = &library.character;
+        println!(
+            "\ncharacter: {:.2} m tall, {:.1} kg, 39 joint DOF + 6 root DOF",
+            c.height,
+            c.total_mass()
+        );
+        println!(
+            "{:<12} {:<11} {:>8} {:>26}",
+            "body", "joint", "mass kg", "inertia diag kg·m²"
+        );
+        for b in Body::ALL {
+            let m = &c.mass_properties[b.index()];
+            println!(
+                "{:<12} {:<11} {:>8.2} {:>8.4} {:>8.4} {:>8.4}",
+                b.name(),
+                b.joint_name(),
+                m.mass,
+                m.inertia.x_axis.x,
+                m.inertia.y_axis.y,
+                m.inertia.z_axis.z
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,23 @@
+//! The crate's error type: one enum wrapping each module's typed errors.
+
+use crate::library::LibraryError;
+use crate::motion::ClipError;
+use crate::motion::bvh::BvhError;
+use crate::motion::retarget::RetargetError;
+use crate::render::RenderError;
+
+/// Any recoil error. Each variant's message is one readable line naming the file, the line
+/// (where there is one) and the cause.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Bvh(#[from] BvhError),
+    #[error(transparent)]
+    Retarget(#[from] RetargetError),
+    #[error(transparent)]
+    Clip(#[from] ClipError),
+    #[error(transparent)]
+    Library(#[from] LibraryError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+}

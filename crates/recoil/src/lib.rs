@@ -1,0 +1,32 @@
+//! # recoil — physically based hit reactions for game characters
+//!
+//! An implementation of Zordan et al., "Interactive Dynamic Response for Games" (2007). This
+//! crate holds the data everything else stands on: the [character] model, [motion] data (poses,
+//! clips, forward kinematics, mirroring, BVH import/export and retargeting), the shipped reaction
+//! [library] and [render]ed filmstrips.
+//!
+//! ## Conventions
+//! Every module follows these and links here instead of restating them.
+//! - **Units**: metres, seconds, kilograms, radians (BVH files store degrees; only the BVH
+//!   module converts).
+//! - **Frame**: right-handed, **Y up**, the ground is the plane y = 0. The character's rest pose
+//!   faces **+Z** with its left side toward **+X** (arms out along ±X: a T-pose).
+//! - **Heading frame** at a time t: origin at the pelvis projected on the ground, +Z along the
+//!   pelvis' forward direction projected on the ground ([`motion::HeadingFrame`]).
+//! - **Rotations** are unit quaternions ([`glam::Quat`], f32). A body's *local* rotation is
+//!   relative to its parent body; the pelvis' is relative to the world. Every body frame is
+//!   aligned with the world axes in the rest pose, with its origin at the body's parent joint.
+//! - **Euler angles in files** follow the BVH convention: channels listed `Z X Y` mean the
+//!   rotation Rz·Rx·Ry (= `Quat::from_euler(EulerRot::ZXY, z, x, y)`).
+//! - **Time**: clips carry their own fps (30 for the shipped CMU clips).
+
+pub mod character;
+pub mod error;
+pub mod library;
+pub mod motion;
+pub mod render;
+
+pub use character::{BODY_COUNT, Body, Character};
+pub use error::Error;
+pub use library::Library;
+pub use motion::{Clip, Pose};

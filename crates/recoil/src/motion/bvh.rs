@@ -1,0 +1,774 @@
+//! BVH (Biovision Hierarchy) reading and writing.
+//!
+//! The reader is hand-written so that every malformed file gives a [`BvhError`] naming the file,
+//! the line and the cause: any joint count, per-joint channel lists and rotation orders, End
+//! Sites, CRLF line ends and tabs. It never allocates by a size read from the file (the
+//! `Frames:` header is checked against the data, not trusted) and never recurses, so hostile
+//! input cannot exhaust the stack or memory beyond the size of the input itself.
+//!
+//! Rotation channels compose in the order listed: `Zrotation Xrotation Yrotation` is Rz·Rx·Ry.
+//! Angles are degrees in files, radians everywhere else.
+
+use crate::character::{Body, Character};
+use crate::motion::Clip;
+use glam::{DQuat, EulerRot, Quat, Vec3};
+use std::fmt::{self, Write as _};
+use std::path::Path;
+
+/// Largest magnitude accepted for any offset or channel value (positions in any unit, angles in
+/// degrees); beyond it a value is taken as garbage.
+pub const VALUE_LIMIT: f32 = 1.0e6;
+/// Most joints (including End Sites) a hierarchy may have.
+pub const MAX_JOINTS: usize = 10_000;
+/// Longest frame time accepted, seconds.
+pub const MAX_FRAME_TIME_S: f64 = 10.0;
+/// Largest file read from disk, bytes.
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
+/// Relative tolerance within which a frame rate is snapped to a whole number.
+pub const FPS_SNAP: f64 = 1e-4;
+/// Longest joint name, bytes.
+const MAX_NAME_BYTES: usize = 256;
+
+/// A BVH channel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    Xposition,
+    Yposition,
+    Zposition,
+    Xrotation,
+    Yrotation,
+    Zrotation,
+}
+
+impl Channel {
+    fn parse(token: &str) -> Option<Channel> {
+        const ALL: [(&str, Channel); 6] = [
+            ("xposition", Channel::Xposition),
+            ("yposition", Channel::Yposition),
+            ("zposition", Channel::Zposition),
+            ("xrotation", Channel::Xrotation),
+            ("yrotation", Channel::Yrotation),
+            ("zrotation", Channel::Zrotation),
+        ];
+        ALL.iter()
+            .find(|(n, _)| token.eq_ignore_ascii_case(n))
+            .map(|(_, c)| *c)
+    }
+
+    /// The unit axis the channel moves along or turns about.
+    pub fn axis(self) -> Vec3 {
+        match self {
+            Channel::Xposition | Channel::Xrotation => Vec3::X,
+            Channel::Yposition | Channel::Yrotation => Vec3::Y,
+            Channel::Zposition | Channel::Zrotation => Vec3::Z,
+        }
+    }
+
+    /// True for the three rotation channels.
+    pub fn is_rotation(self) -> bool {
+        matches!(
+            self,
+            Channel::Xrotation | Channel::Yrotation | Channel::Zrotation
+        )
+    }
+}
+
+/// One joint of a BVH hierarchy (End Sites included, marked `end_site`, with no channels).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BvhJoint {
+    /// Name as written (End Sites: `<parent name>_end`).
+    pub name: String,
+    /// Index of the parent joint (`None` for the root).
+    pub parent: Option<usize>,
+    /// Rest offset from the parent joint, in file units and axes.
+    pub offset: Vec3,
+    /// Channels in file order.
+    pub channels: Vec<Channel>,
+    /// Index of this joint's first channel within a frame's values.
+    pub first_channel: usize,
+    /// True for an End Site.
+    pub end_site: bool,
+    /// Line the joint is declared on.
+    pub line: usize,
+}
+
+/// A parsed BVH file: the hierarchy (joints in file order, parents first) and the motion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bvh {
+    pub joints: Vec<BvhJoint>,
+    /// Seconds per frame.
+    pub frame_time: f64,
+    channel_count: usize,
+    values: Vec<f32>,
+}
+
+/// What is wrong with a BVH file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BvhErrorKind {
+    #[error("cannot read the file: {0}")]
+    Io(String),
+    #[error("the file is empty")]
+    Empty,
+    #[error("not a text file (invalid UTF-8)")]
+    NotText,
+    #[error("expected {expected}, found {found}")]
+    Unexpected { expected: String, found: String },
+    #[error("unexpected end of file: {0}")]
+    Truncated(String),
+    #[error("'{token}' is not a number")]
+    NotANumber { token: String },
+    #[error("value {value} is not finite")]
+    NonFinite { value: String },
+    #[error("value {value} is absurd (magnitude above {limit})")]
+    Absurd { value: f32, limit: f32 },
+    #[error("unknown channel '{0}' (expected Xposition … Zrotation)")]
+    UnknownChannel(String),
+    #[error("channel count {0} out of range (0 to 6)")]
+    BadChannelCount(String),
+    #[error("channel {0:?} listed twice on one joint")]
+    DuplicateChannel(Channel),
+    #[error("'}}' without a matching '{{'")]
+    UnbalancedClose,
+    #[error("joint name '{0}' defined twice")]
+    DuplicateName(String),
+    #[error("more than {MAX_JOINTS} joints")]
+    TooManyJoints,
+    #[error("only one ROOT is supported")]
+    SecondRoot,
+    #[error("no MOTION section")]
+    NoMotion,
+    #[error("the hierarchy has no channels")]
+    NoChannels,
+    #[error("frame count {0} out of range (at least 1)")]
+    BadFrameCount(String),
+    #[error("frame time {0} s is not positive and at most {MAX_FRAME_TIME_S} s")]
+    BadFrameTime(String),
+    #[error("a frame line holds {found} values, the hierarchy has {expected} channels")]
+    WrongValueCount { found: usize, expected: usize },
+    #[error("the data goes on past the {declared} frames that Frames: declares")]
+    TooManyFrames { declared: usize },
+    #[error("Frames: says {declared}, the data holds {found} frames")]
+    FrameCountMismatch { declared: usize, found: usize },
+}
+
+/// A BVH error: file, line (1-based; 0 when not tied to a line) and cause.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct BvhError {
+    pub file: String,
+    pub line: usize,
+    pub kind: BvhErrorKind,
+}
+
+impl fmt::Display for BvhError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line > 0 {
+            write!(f, "{}:{}: {}", self.file, self.line, self.kind)
+        } else {
+            write!(f, "{}: {}", self.file, self.kind)
+        }
+    }
+}
+
+/// Splits text into tokens (runs of non-whitespace; `{` and `}` stand alone) with line numbers.
+struct Lexer<'a> {
+    text: &'a str,
+    pos: usize,
+    line: usize,
+}
+
+impl<'a> Lexer<'a> {
+    fn next(&mut self) -> Option<(&'a str, usize)> {
+        let bytes = self.text.as_bytes();
+        while self.pos < bytes.len() && bytes[self.pos].is_ascii_whitespace() {
+            if bytes[self.pos] == b'\n' {
+                self.line += 1;
+            }
+            self.pos += 1;
+        }
+        if self.pos >= bytes.len() {
+            return None;
+        }
+        let start = self.pos;
+        if matches!(bytes[start], b'{' | b'}') {
+            self.pos += 1;
+        } else {
+            while self.pos < bytes.len()
+                && !bytes[self.pos].is_ascii_whitespace()
+                && !matches!(bytes[self.pos], b'{' | b'}')
+            {
+                self.pos += 1;
+            }
+        }
+        Some((&self.text[start..self.pos], self.line))
+    }
+}
+
+/// A token shown in an error: quoted, escaped, cut to a readable length.
+fn show(token: &str) -> String {
+    const MAX: usize = 40;
+    let mut s: String = token.chars().take(MAX).collect();
+    if token.chars().count() > MAX {
+        s.push('…');
+    }
+    format!("{s:?}")
+}
+
+struct Parser<'a> {
+    lexer: Lexer<'a>,
+    file: &'a str,
+    last_line: usize,
+}
+
+impl<'a> Parser<'a> {
+    fn err(&self, line: usize, kind: BvhErrorKind) -> BvhError {
+        BvhError {
+            file: self.file.to_string(),
+            line,
+            kind,
+        }
+    }
+
+    fn next(&mut self, what: &str) -> Result<(&'a str, usize), BvhError> {
+        match self.lexer.next() {
+            Some((t, line)) => {
+                self.last_line = line;
+                Ok((t, line))
+            }
+            None => Err(self.err(
+                self.lexer.line,
+                BvhErrorKind::Truncated(format!("expected {what}")),
+            )),
+        }
+    }
+
+    fn expect(&mut self, keyword: &str) -> Result<usize, BvhError> {
+        let (t, line) = self.next(keyword)?;
+        if t.eq_ignore_ascii_case(keyword) {
+            Ok(line)
+        } else {
+            Err(self.err(
+                line,
+                BvhErrorKind::Unexpected {
+                    expected: keyword.to_string(),
+                    found: show(t),
+                },
+            ))
+        }
+    }
+
+    fn number(&mut self, what: &str) -> Result<f32, BvhError> {
+        let (t, line) = self.next(what)?;
+        parse_value(t).map_err(|kind| self.err(line, kind))
+    }
+
+    fn vec3(&mut self) -> Result<Vec3, BvhError> {
+        Ok(Vec3::new(
+            self.number("an OFFSET value")?,
+            self.number("an OFFSET value")?,
+            self.number("an OFFSET value")?,
+        ))
+    }
+
+    /// A joint name: the tokens up to `{` (names with spaces are joined by one space).
+    fn name(&mut self) -> Result<(String, usize), BvhError> {
+        let (first, line) = self.next("a joint name")?;
+        if first == "{" || first == "}" {
+            return Err(self.err(
+                line,
+                BvhErrorKind::Unexpected {
+                    expected: "a joint name".into(),
+                    found: show(first),
+                },
+            ));
+        }
+        let mut name = first.to_string();
+        loop {
+            let (t, l) = self.next("'{'")?;
+            if t == "{" {
+                break;
+            }
+            if t == "}" || name.len() + t.len() >= MAX_NAME_BYTES {
+                return Err(self.err(
+                    l,
+                    BvhErrorKind::Unexpected {
+                        expected: "'{'".into(),
+                        found: show(t),
+                    },
+                ));
+            }
+            name.push(' ');
+            name.push_str(t);
+        }
+        Ok((name, line))
+    }
+}
+
+fn parse_value(t: &str) -> Result<f32, BvhErrorKind> {
+    let v: f32 = t
+        .parse()
+        .map_err(|_| BvhErrorKind::NotANumber { token: show(t) })?;
+    if !v.is_finite() {
+        return Err(BvhErrorKind::NonFinite { value: show(t) });
+    }
+    if v.abs() > VALUE_LIMIT {
+        return Err(BvhErrorKind::Absurd {
+            value: v,
+            limit: VALUE_LIMIT,
+        });
+    }
+    Ok(v)
+}
+
+impl Bvh {
+    /// Reads and parses a BVH file.
+    pub fn from_file(path: &Path) -> Result<Bvh, BvhError> {
+        let file = path.display().to_string();
+        let io = |e: std::io::Error| BvhError {
+            file: file.clone(),
+            line: 0,
+            kind: BvhErrorKind::Io(e.to_string()),
+        };
+        let meta = std::fs::metadata(path).map_err(io)?;
+        if meta.len() > MAX_FILE_BYTES {
+            return Err(BvhError {
+                file,
+                line: 0,
+                kind: BvhErrorKind::Io(format!("file is larger than {MAX_FILE_BYTES} bytes")),
+            });
+        }
+        let bytes = std::fs::read(path).map_err(io)?;
+        Bvh::parse(&bytes, &file)
+    }
+
+    /// Parses BVH text; `file` names the source in errors.
+    pub fn parse(bytes: &[u8], file: &str) -> Result<Bvh, BvhError> {
+        let err = |line, kind| BvhError {
+            file: file.to_string(),
+            line,
+            kind,
+        };
+        let text = std::str::from_utf8(bytes).map_err(|e| {
+            let line = 1 + bytes[..e.valid_up_to()]
+                .iter()
+                .filter(|&&b| b == b'\n')
+                .count();
+            err(line, BvhErrorKind::NotText)
+        })?;
+        if text.trim().is_empty() {
+            return Err(err(0, BvhErrorKind::Empty));
+        }
+        let mut p = Parser {
+            lexer: Lexer {
+                text,
+                pos: 0,
+                line: 1,
+            },
+            file,
+            last_line: 1,
+        };
+        p.expect("HIERARCHY")?;
+        p.expect("ROOT")?;
+        let joints = parse_hierarchy(&mut p)?;
+        let channel_count: usize = joints.iter().map(|j| j.channels.len()).sum();
+        match p.lexer.next() {
+            None => return Err(p.err(p.last_line, BvhErrorKind::NoMotion)),
+            Some((t, line)) if t.eq_ignore_ascii_case("ROOT") => {
+                return Err(p.err(line, BvhErrorKind::SecondRoot));
+            }
+            Some((t, line)) if !t.eq_ignore_ascii_case("MOTION") => {
+                return Err(p.err(
+                    line,
+                    BvhErrorKind::Unexpected {
+                        expected: "MOTION".into(),
+                        found: show(t),
+                    },
+                ));
+            }
+            Some(_) => {}
+        }
+        if channel_count == 0 {
+            return Err(p.err(p.last_line, BvhErrorKind::NoChannels));
+        }
+        let frames_line = p.expect("Frames:")?;
+        let (t, line) = p.next("the frame count")?;
+        let declared: usize = match t.parse::<usize>() {
+            Ok(n) if n >= 1 => n,
+            _ => return Err(p.err(line, BvhErrorKind::BadFrameCount(show(t)))),
+        };
+        p.expect("Frame")?;
+        p.expect("Time:")?;
+        let (t, line) = p.next("the frame time")?;
+        let frame_time: f64 = match t.parse::<f64>() {
+            Ok(v) if v.is_finite() && v > 0.0 && v <= MAX_FRAME_TIME_S => v,
+            _ => return Err(p.err(line, BvhErrorKind::BadFrameTime(show(t)))),
+        };
+        let values = parse_values(&mut p, channel_count, declared, frames_line)?;
+        Ok(Bvh {
+            joints,
+            frame_time,
+            channel_count,
+            values,
+        })
+    }
+
+    /// Frames per second: 1 / frame time, snapped to the nearest whole number when within
+    /// [`FPS_SNAP`] of it (files write 1/30 s as 0.0333333).
+    pub fn fps(&self) -> f32 {
+        let fps = 1.0 / self.frame_time;
+        let whole = fps.round();
+        (if (fps - whole).abs() < FPS_SNAP * whole {
+            whole
+        } else {
+            fps
+        }) as f32
+    }
+
+    /// Number of frames (≥ 1).
+    pub fn frame_count(&self) -> usize {
+        self.values.len() / self.channel_count
+    }
+
+    /// Channels per frame.
+    pub fn channel_count(&self) -> usize {
+        self.channel_count
+    }
+
+    /// The values of frame `f` (file units and degrees).
+    pub fn frame(&self, f: usize) -> &[f32] {
+        &self.values[f * self.channel_count..(f + 1) * self.channel_count]
+    }
+
+    /// Index of the (non-End-Site) joint called `name`.
+    pub fn find(&self, name: &str) -> Option<usize> {
+        self.joints
+            .iter()
+            .position(|j| !j.end_site && j.name == name)
+    }
+
+    /// Names of all non-End-Site joints.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.joints
+            .iter()
+            .filter(|j| !j.end_site)
+            .map(|j| j.name.as_str())
+            .collect()
+    }
+
+    /// Local rotation of `joint` at frame `f`: its rotation channels composed in file order.
+    pub fn local_rotation(&self, joint: usize, f: usize) -> Quat {
+        let j = &self.joints[joint];
+        let values = &self.frame(f)[j.first_channel..j.first_channel + j.channels.len()];
+        let mut q = DQuat::IDENTITY;
+        for (c, v) in j.channels.iter().zip(values) {
+            if c.is_rotation() {
+                q *= DQuat::from_axis_angle(c.axis().as_dvec3(), (*v as f64).to_radians());
+            }
+        }
+        q.normalize().as_quat()
+    }
+
+    /// Local translation of `joint` at frame `f`: its offset plus its position channels.
+    pub fn local_translation(&self, joint: usize, f: usize) -> Vec3 {
+        let j = &self.joints[joint];
+        let values = &self.frame(f)[j.first_channel..j.first_channel + j.channels.len()];
+        let mut t = j.offset;
+        for (c, v) in j.channels.iter().zip(values) {
+            if !c.is_rotation() {
+                t += c.axis() * *v;
+            }
+        }
+        t
+    }
+
+    /// World positions of every joint in the rest pose (all channels zero), file units.
+    pub fn rest_positions(&self) -> Vec<Vec3> {
+        let mut out: Vec<Vec3> = Vec::with_capacity(self.joints.len());
+        for j in &self.joints {
+            let base = j.parent.map_or(Vec3::ZERO, |p| out[p]);
+            out.push(base + j.offset);
+        }
+        out
+    }
+
+    /// World rotations and positions of every joint at frame `f`, file units.
+    pub fn world_transforms(&self, f: usize) -> (Vec<Quat>, Vec<Vec3>) {
+        let mut rot: Vec<Quat> = Vec::with_capacity(self.joints.len());
+        let mut pos: Vec<Vec3> = Vec::with_capacity(self.joints.len());
+        for (i, j) in self.joints.iter().enumerate() {
+            let local_t = self.local_translation(i, f);
+            let local_r = self.local_rotation(i, f);
+            let (r, p) = match j.parent {
+                None => (local_r, local_t),
+                Some(pa) => ((rot[pa] * local_r).normalize(), pos[pa] + rot[pa] * local_t),
+            };
+            rot.push(r);
+            pos.push(p);
+        }
+        (rot, pos)
+    }
+
+    /// The same hierarchy with only frames `first..=last` (clamped to the motion).
+    pub fn frames(&self, first: usize, last: usize) -> Bvh {
+        let n = self.frame_count();
+        let last = last.min(n - 1);
+        let first = first.min(last);
+        Bvh {
+            joints: self.joints.clone(),
+            frame_time: self.frame_time,
+            channel_count: self.channel_count,
+            values: self.values[first * self.channel_count..(last + 1) * self.channel_count]
+                .to_vec(),
+        }
+    }
+}
+
+/// The hierarchy after `ROOT`, read iteratively with a stack of open joints.
+fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>, BvhError> {
+    let mut joints: Vec<BvhJoint> = Vec::new();
+    let mut open: Vec<usize> = Vec::new();
+    let mut channel_total = 0usize;
+    let (name, line) = p.name()?;
+    let mut names = std::collections::HashSet::new();
+    names.insert(name.clone());
+    joints.push(BvhJoint {
+        name,
+        parent: None,
+        offset: Vec3::ZERO,
+        channels: Vec::new(),
+        first_channel: 0,
+        end_site: false,
+        line,
+    });
+    open.push(0);
+    while let Some(&top) = open.last() {
+        let (t, line) = p.next("'}'")?;
+        match t.to_ascii_uppercase().as_str() {
+            "OFFSET" => joints[top].offset = p.vec3()?,
+            "CHANNELS" => {
+                let (n, nline) = p.next("the channel count")?;
+                let count = match n.parse::<usize>() {
+                    Ok(c) if c <= 6 => c,
+                    _ => return Err(p.err(nline, BvhErrorKind::BadChannelCount(show(n)))),
+                };
+                let mut channels = Vec::with_capacity(count);
+                for _ in 0..count {
+                    let (c, cline) = p.next("a channel name")?;
+                    let channel = Channel::parse(c)
+                        .ok_or_else(|| p.err(cline, BvhErrorKind::UnknownChannel(show(c))))?;
+                    if channels.contains(&channel) {
+                        return Err(p.err(cline, BvhErrorKind::DuplicateChannel(channel)));
+                    }
+                    channels.push(channel);
+                }
+                // A second CHANNELS line replaces the first; channel indices are assigned below.
+                joints[top].channels = channels;
+            }
+            "JOINT" => {
+                let (name, jline) = p.name()?;
+                if !names.insert(name.clone()) {
+                    return Err(p.err(jline, BvhErrorKind::DuplicateName(name)));
+                }
+                if joints.len() >= MAX_JOINTS {
+                    return Err(p.err(jline, BvhErrorKind::TooManyJoints));
+                }
+                joints.push(BvhJoint {
+                    name,
+                    parent: Some(top),
+                    offset: Vec3::ZERO,
+                    channels: Vec::new(),
+                    first_channel: 0,
+                    end_site: false,
+                    line: jline,
+                });
+                open.push(joints.len() - 1);
+            }
+            "END" => {
+                p.expect("Site")?;
+                p.expect("{")?;
+                p.expect("OFFSET")?;
+                let offset = p.vec3()?;
+                p.expect("}")?;
+                if joints.len() >= MAX_JOINTS {
+                    return Err(p.err(line, BvhErrorKind::TooManyJoints));
+                }
+                let name = format!("{}_end", joints[top].name);
+                joints.push(BvhJoint {
+                    name,
+                    parent: Some(top),
+                    offset,
+                    channels: Vec::new(),
+                    first_channel: 0,
+                    end_site: true,
+                    line,
+                });
+            }
+            "}" => {
+                open.pop();
+            }
+            "{" => {
+                return Err(p.err(
+                    line,
+                    BvhErrorKind::Unexpected {
+                        expected: "OFFSET, CHANNELS, JOINT, End Site or '}'".into(),
+                        found: show(t),
+                    },
+                ));
+            }
+            "ROOT" => return Err(p.err(line, BvhErrorKind::SecondRoot)),
+            _ => {
+                return Err(p.err(
+                    line,
+                    BvhErrorKind::Unexpected {
+                        expected: "OFFSET, CHANNELS, JOINT, End Site or '}'".into(),
+                        found: show(t),
+                    },
+                ));
+            }
+        }
+    }
+    for j in &mut joints {
+        j.first_channel = channel_total;
+        channel_total += j.channels.len();
+    }
+    // A stray '}' right after the hierarchy is an unbalanced brace, not a missing MOTION.
+    let mut peek = Lexer {
+        text: p.lexer.text,
+        pos: p.lexer.pos,
+        line: p.lexer.line,
+    };
+    if let Some(("}", line)) = peek.next() {
+        return Err(p.err(line, BvhErrorKind::UnbalancedClose));
+    }
+    Ok(joints)
+}
+
+/// The motion values: one frame per line, each line exactly `channels` values.
+fn parse_values(
+    p: &mut Parser<'_>,
+    channels: usize,
+    declared: usize,
+    frames_line: usize,
+) -> Result<Vec<f32>, BvhError> {
+    let mut values = Vec::new();
+    let mut line_start = 0usize;
+    let mut current_line = 0usize;
+    while let Some((t, line)) = p.lexer.next() {
+        if line != current_line {
+            if current_line != 0 && values.len() - line_start != channels {
+                return Err(p.err(
+                    current_line,
+                    BvhErrorKind::WrongValueCount {
+                        found: values.len() - line_start,
+                        expected: channels,
+                    },
+                ));
+            }
+            if values.len() / channels >= declared {
+                return Err(p.err(line, BvhErrorKind::TooManyFrames { declared }));
+            }
+            current_line = line;
+            line_start = values.len();
+        }
+        if values.len() - line_start >= channels {
+            return Err(p.err(
+                line,
+                BvhErrorKind::WrongValueCount {
+                    found: values.len() - line_start + 1,
+                    expected: channels,
+                },
+            ));
+        }
+        values.push(parse_value(t).map_err(|kind| p.err(line, kind))?);
+    }
+    if current_line != 0 && values.len() - line_start != channels {
+        return Err(p.err(
+            current_line,
+            BvhErrorKind::WrongValueCount {
+                found: values.len() - line_start,
+                expected: channels,
+            },
+        ));
+    }
+    let found = values.len() / channels;
+    if found != declared {
+        return Err(p.err(
+            frames_line,
+            BvhErrorKind::FrameCountMismatch { declared, found },
+        ));
+    }
+    Ok(values)
+}
+
+/// Writes `clip` as BVH on `character`'s skeleton: ROOT `pelvis`, one JOINT per body named by
+/// the body (its rotation is the joint into that body), End Sites after the head, forearms
+/// (hand tip) and feet (toe); metres; rotation channels `Zrotation Xrotation Yrotation`.
+/// Re-importing gives the same poses (within 1e-6 rad / 1e-6 m).
+pub fn write_clip(clip: &Clip, character: &Character) -> String {
+    let mut s = String::with_capacity(4096 + clip.frame_count() * 14 * 40);
+    s.push_str("HIERARCHY\n");
+    write_joint(&mut s, character, Body::Pelvis, 0);
+    let _ = writeln!(
+        s,
+        "MOTION\nFrames: {}\nFrame Time: {:.9}",
+        clip.frame_count(),
+        clip.frame_time()
+    );
+    for pose in clip.poses() {
+        let r = pose.root_position;
+        let _ = write!(s, "{:.6} {:.6} {:.6}", r.x, r.y, r.z);
+        for q in &pose.rotations {
+            let (z, x, y) = q.as_dquat().normalize().to_euler(EulerRot::ZXY);
+            let _ = write!(
+                s,
+                " {:.6} {:.6} {:.6}",
+                z.to_degrees(),
+                x.to_degrees(),
+                y.to_degrees()
+            );
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn write_joint(s: &mut String, character: &Character, body: Body, depth: usize) {
+    let pad = "\t".repeat(depth);
+    let o = if body == Body::Pelvis {
+        Vec3::ZERO
+    } else {
+        character.joint_offsets[body.index()]
+    };
+    let kind = if body == Body::Pelvis {
+        "ROOT"
+    } else {
+        "JOINT"
+    };
+    let _ = writeln!(
+        s,
+        "{pad}{kind} {}\n{pad}{{\n{pad}\tOFFSET {:.6} {:.6} {:.6}",
+        body.name(),
+        o.x,
+        o.y,
+        o.z
+    );
+    if body == Body::Pelvis {
+        let _ = writeln!(
+            s,
+            "{pad}\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+        );
+    } else {
+        let _ = writeln!(s, "{pad}\tCHANNELS 3 Zrotation Xrotation Yrotation");
+    }
+    for child in Body::ALL.iter().filter(|c| c.parent() == Some(body)) {
+        write_joint(s, character, *child, depth + 1);
+    }
+    if body.is_end() {
+        let t = character.tips[body.index()];
+        let _ = writeln!(
+            s,
+            "{pad}\tEnd Site\n{pad}\t{{\n{pad}\t\tOFFSET {:.6} {:.6} {:.6}\n{pad}\t}}",
+            t.x, t.y, t.z
+        );
+    }
+    let _ = writeln!(s, "{pad}}}");
+}

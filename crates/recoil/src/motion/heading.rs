@@ -1,0 +1,59 @@
+//! The heading frame ([conventions](crate#conventions)): origin at the pelvis projected on the
+//! ground, +Z along the pelvis' forward direction projected on the ground.
+
+use glam::{Quat, Vec3};
+
+/// Below this horizontal length the pelvis' forward axis is treated as vertical and its up
+/// axis gives the heading instead (a character lying flat).
+const VERTICAL_FORWARD_EPS: f32 = 1e-3;
+
+/// The heading frame of a pose: ground-plane origin and yaw about +Y (radians, 0 = facing +Z).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeadingFrame {
+    pub origin: Vec3,
+    pub yaw: f32,
+}
+
+impl HeadingFrame {
+    /// The heading frame of a root at `root_position` with world rotation `root_rotation`.
+    pub fn from_root(root_position: Vec3, root_rotation: Quat) -> HeadingFrame {
+        HeadingFrame {
+            origin: Vec3::new(root_position.x, 0.0, root_position.z),
+            yaw: heading_yaw(root_rotation),
+        }
+    }
+
+    /// The frame's rotation (yaw about +Y).
+    pub fn rotation(&self) -> Quat {
+        Quat::from_rotation_y(self.yaw)
+    }
+
+    /// A world point in heading-frame coordinates.
+    pub fn to_local_point(&self, p: Vec3) -> Vec3 {
+        self.rotation().inverse() * (p - self.origin)
+    }
+
+    /// A world direction (velocity, axis) in heading-frame coordinates.
+    pub fn to_local_vector(&self, v: Vec3) -> Vec3 {
+        self.rotation().inverse() * v
+    }
+
+    /// A world rotation in heading-frame coordinates.
+    pub fn to_local_rotation(&self, q: Quat) -> Quat {
+        self.rotation().inverse() * q
+    }
+
+    /// A heading-frame point back in world coordinates.
+    pub fn to_world_point(&self, p: Vec3) -> Vec3 {
+        self.origin + self.rotation() * p
+    }
+}
+
+/// Yaw (radians, about +Y, 0 = facing +Z) of the pelvis' forward axis projected on the ground.
+pub fn heading_yaw(root_rotation: Quat) -> f32 {
+    let mut f = root_rotation * Vec3::Z;
+    if f.x.hypot(f.z) < VERTICAL_FORWARD_EPS {
+        f = root_rotation * Vec3::Y;
+    }
+    f.x.atan2(f.z)
+}

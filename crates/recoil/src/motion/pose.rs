@@ -1,0 +1,56 @@
+//! A pose: the root position plus one rotation per body.
+
+use crate::character::BODY_COUNT;
+use glam::{Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// A character pose: the root joint's world position (metres) and each body's local rotation —
+/// the pelvis' relative to the world, every other body's relative to its parent (the rotation
+/// of the body's parent joint). Index order is [`crate::Body`]'s.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub root_position: Vec3,
+    pub rotations: [Quat; BODY_COUNT],
+}
+
+impl Pose {
+    /// All rotations identity (the rest pose) with the root at `root_position`.
+    pub fn identity(root_position: Vec3) -> Pose {
+        Pose {
+            root_position,
+            rotations: [Quat::IDENTITY; BODY_COUNT],
+        }
+    }
+
+    /// Blends toward `other` by `t` ∈ [0, 1]: root position linearly, rotations by slerp along
+    /// the shortest arc.
+    pub fn interpolate(&self, other: &Pose, t: f32) -> Pose {
+        Pose {
+            root_position: self.root_position.lerp(other.root_position, t),
+            rotations: std::array::from_fn(|i| {
+                self.rotations[i].slerp(other.rotations[i], t).normalize()
+            }),
+        }
+    }
+
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.root_position.is_finite() && self.rotations.iter().all(|q| q.is_finite())
+    }
+
+    /// Largest angle (radians) between corresponding rotations of two poses, treating q and −q
+    /// as the same rotation.
+    pub fn max_rotation_difference(&self, other: &Pose) -> f32 {
+        self.rotations
+            .iter()
+            .zip(&other.rotations)
+            .map(|(a, b)| rotation_angle_between(*a, *b))
+            .fold(0.0, f32::max)
+    }
+}
+
+/// Angle (radians, in [0, π]) of the rotation taking `a` to `b`.
+pub fn rotation_angle_between(a: Quat, b: Quat) -> f32 {
+    let d = a.dot(b).abs().min(1.0);
+    2.0 * d.acos()
+}

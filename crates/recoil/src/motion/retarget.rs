@@ -1,0 +1,402 @@
+//! Retargeting a BVH skeleton's motion onto the character through a joint map.
+//!
+//! - A character joint's world rotation is its mapped source joint's world rotation, turned into
+//!   character axes; so source joints the character lacks (CMU's LHipJoint, LowerBack, Neck,
+//!   LeftShoulder, fingers) fold into the next mapped joint below them, and a character joint
+//!   the source lacks keeps the identity relative to its parent.
+//! - The source's axes are inferred from its rest skeleton: up from the feet toward the neck,
+//!   left from the right hip toward the left hip (each snapped to the nearest signed axis), so
+//!   +X- or +Z-forward sources both land facing +Z.
+//! - Each mapped joint gets a constant rest correction, the rotation taking the character's rest
+//!   segment direction onto the source's, so that bone directions in the world match (an
+//!   arms-down rest pose drives a T-pose character correctly).
+//! - Units: metres per source unit from the `--scale` option, else the map's `scale`, else
+//!   inferred from the rest skeleton's height (already metres if it is within
+//!   [`METRES_HEIGHT_RANGE`], otherwise scaled to a [`DEFAULT_SUBJECT_HEIGHT_M`] subject).
+//! - Root translation scales by the leg-length ratio (root height above the soles in the rest
+//!   pose, character over source), and the feet are put on the ground: the clip is shifted so
+//!   that its lowest body point over all frames touches y = 0.
+
+use crate::character::{BODY_COUNT, Body, Character, RestSkeleton};
+use crate::motion::bvh::Bvh;
+use crate::motion::{Clip, ClipError, Pose};
+use glam::{Mat3, Quat, Vec3};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::ops::RangeInclusive;
+
+/// A rest skeleton whose standing height (source units × scale) lies in this range is taken to
+/// be in metres already.
+pub const METRES_HEIGHT_RANGE: RangeInclusive<f32> = 1.0..=2.5;
+/// Height assumed for a subject whose units are unknown (not metres), metres.
+pub const DEFAULT_SUBJECT_HEIGHT_M: f32 = 1.75;
+/// The default joint map for CMU / cgspeed BVH naming.
+pub const CMU_MAP_TOML: &str = include_str!("../../../../assets/maps/cmu.toml");
+
+/// Why a retarget failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RetargetError {
+    #[error("{file}: not a valid joint map: {message}")]
+    MapSyntax { file: String, message: String },
+    #[error("{file}: '{name}' is not a character joint (valid: {valid})")]
+    UnknownCharacterJoint {
+        file: String,
+        name: String,
+        valid: String,
+    },
+    #[error(
+        "joint map names source joint '{source_joint}' for '{joint}', but the BVH has no such joint (it has: {available})"
+    )]
+    MissingSourceJoint {
+        joint: String,
+        source_joint: String,
+        available: String,
+    },
+    #[error("the joint map must map '{0}'")]
+    Unmapped(&'static str),
+    #[error("cannot infer the skeleton's axes: {0}")]
+    Axes(String),
+    #[error("scale {0} is not a finite positive number of metres per source unit")]
+    BadScale(f32),
+    #[error(transparent)]
+    Clip(#[from] ClipError),
+}
+
+/// Character joint → source joint name, plus an optional unit scale.
+#[derive(Clone, Debug, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointMap {
+    /// Metres per source unit (inferred when absent).
+    pub scale: Option<f32>,
+    /// Character joint name (`root`, `waist`, … `ankle_r`) → source joint name.
+    pub joints: BTreeMap<String, String>,
+}
+
+impl JointMap {
+    /// Parses a TOML joint map (`[joints]` table; optional top-level `scale`); `file` names the
+    /// source in errors.
+    pub fn from_toml(text: &str, file: &str) -> Result<JointMap, RetargetError> {
+        let map: JointMap = toml::from_str(text).map_err(|e| RetargetError::MapSyntax {
+            file: file.to_string(),
+            message: e.message().to_string(),
+        })?;
+        for name in map.joints.keys() {
+            if Body::from_joint_name(name).is_none() {
+                return Err(RetargetError::UnknownCharacterJoint {
+                    file: file.to_string(),
+                    name: name.clone(),
+                    valid: crate::character::joint_names().join(", "),
+                });
+            }
+        }
+        Ok(map)
+    }
+
+    /// The default map for CMU / cgspeed names.
+    pub fn cmu() -> JointMap {
+        JointMap::from_toml(CMU_MAP_TOML, "assets/maps/cmu.toml")
+            .expect("the shipped CMU map is valid")
+    }
+
+    /// The source joint mapped to `body`'s joint.
+    pub fn source_of(&self, body: Body) -> Option<&str> {
+        self.joints.get(body.joint_name()).map(String::as_str)
+    }
+}
+
+/// Options of [`retarget`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct RetargetOptions {
+    /// Metres per source unit; overrides the map's `scale`.
+    pub scale: Option<f32>,
+    /// Shift the clip so its lowest body point touches the ground.
+    pub ground: bool,
+}
+
+impl Default for RetargetOptions {
+    fn default() -> Self {
+        RetargetOptions {
+            scale: None,
+            ground: true,
+        }
+    }
+}
+
+/// What the rest skeleton says about a source: mapped joints, axes, scale.
+struct Rig {
+    /// Mapped source joint per body.
+    source: [Option<usize>; BODY_COUNT],
+    /// Rotation from source axes to character axes.
+    to_character: Quat,
+    /// Metres per source unit.
+    scale: f32,
+    /// Rest world positions of the source joints (source units).
+    rest: Vec<Vec3>,
+}
+
+impl Rig {
+    fn new(bvh: &Bvh, map: &JointMap, scale: Option<f32>) -> Result<Rig, RetargetError> {
+        let mut source = [None; BODY_COUNT];
+        for b in Body::ALL {
+            if let Some(name) = map.source_of(b) {
+                let j = bvh
+                    .find(name)
+                    .ok_or_else(|| RetargetError::MissingSourceJoint {
+                        joint: b.joint_name().to_string(),
+                        source_joint: name.to_string(),
+                        available: bvh.joint_names().join(", "),
+                    })?;
+                source[b.index()] = Some(j);
+            }
+        }
+        if source[0].is_none() {
+            return Err(RetargetError::Unmapped("root"));
+        }
+        let rest = bvh.rest_positions();
+        let at = |b: Body| source[b.index()].map(|j| rest[j]);
+        let pair = |l: Body, r: Body| at(l).zip(at(r));
+        let (left_pt, right_pt) = pair(Body::ThighL, Body::ThighR)
+            .or_else(|| pair(Body::UpperArmL, Body::UpperArmR))
+            .ok_or_else(|| {
+                RetargetError::Axes(
+                    "map both hips (or both shoulders) to tell left from right".into(),
+                )
+            })?;
+        let top = at(Body::Head).or_else(|| at(Body::Chest)).ok_or_else(|| {
+            RetargetError::Axes("map the neck (or back) to tell up from down".into())
+        })?;
+        let bottom = pair(Body::FootL, Body::FootR)
+            .or_else(|| pair(Body::ShinL, Body::ShinR))
+            .map(|(a, b)| (a + b) * 0.5)
+            .or_else(|| at(Body::Pelvis))
+            .unwrap_or(Vec3::ZERO);
+        let left = snap_to_axis(left_pt - right_pt)
+            .ok_or_else(|| RetargetError::Axes("the hips coincide".into()))?;
+        let up = snap_to_axis(top - bottom)
+            .ok_or_else(|| RetargetError::Axes("the neck sits at the feet".into()))?;
+        if left.dot(up).abs() > 0.5 {
+            return Err(RetargetError::Axes(
+                "left (hip to hip) and up (feet to neck) point along the same axis".into(),
+            ));
+        }
+        let forward = left.cross(up);
+        let to_character =
+            Quat::from_mat3(&Mat3::from_cols(left, up, forward).transpose()).normalize();
+
+        let scale = match scale.or(map.scale) {
+            Some(s) if s.is_finite() && s > 0.0 => s,
+            Some(s) => return Err(RetargetError::BadScale(s)),
+            None => {
+                let heights = rest.iter().map(|p| p.dot(up));
+                let (lo, hi) = heights.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), h| {
+                    (lo.min(h), hi.max(h))
+                });
+                let height = hi - lo;
+                if !(height.is_finite() && height > 0.0) {
+                    return Err(RetargetError::Axes(
+                        "the rest skeleton has no height".into(),
+                    ));
+                }
+                if METRES_HEIGHT_RANGE.contains(&height) {
+                    1.0
+                } else {
+                    DEFAULT_SUBJECT_HEIGHT_M / height
+                }
+            }
+        };
+        Ok(Rig {
+            source,
+            to_character,
+            scale,
+            rest,
+        })
+    }
+
+    /// A source rest position in character axes and metres.
+    fn to_metres(&self, p: Vec3) -> Vec3 {
+        self.to_character * p * self.scale
+    }
+
+    /// Rest position (source units) of the tip of `body`'s segment in the source: the mapped
+    /// main child's joint, else the end of the first-child chain below the mapped joint.
+    fn source_tip(&self, bvh: &Bvh, body: Body) -> Option<Vec3> {
+        if let Some(j) = body.main_child().and_then(|c| self.source[c.index()]) {
+            return Some(self.rest[j]);
+        }
+        let mut j = self.source[body.index()]?;
+        let mut moved = false;
+        while let Some(child) = bvh.joints.iter().position(|c| c.parent == Some(j)) {
+            j = child;
+            moved = true;
+        }
+        moved.then(|| self.rest[j])
+    }
+
+    /// Root height above the lowest rest point, metres.
+    fn leg_length(&self) -> f32 {
+        let up = self.to_character.inverse() * Vec3::Y;
+        let root = self.rest[self.source[0].unwrap_or(0)].dot(up);
+        let lowest = self
+            .rest
+            .iter()
+            .map(|p| p.dot(up))
+            .fold(f32::INFINITY, f32::min);
+        (root - lowest) * self.scale
+    }
+}
+
+/// The nearest signed coordinate axis to `v` (`None` for a zero or non-finite vector).
+fn snap_to_axis(v: Vec3) -> Option<Vec3> {
+    if !(v.is_finite() && v.length_squared() > 1e-12) {
+        return None;
+    }
+    let a = v.abs();
+    Some(if a.x >= a.y && a.x >= a.z {
+        Vec3::X * v.x.signum()
+    } else if a.y >= a.z {
+        Vec3::Y * v.y.signum()
+    } else {
+        Vec3::Z * v.z.signum()
+    })
+}
+
+/// The rest skeleton (character axes, metres, root at the origin) of a BVH whose map names all
+/// 14 character joints — how the default character takes its proportions from a subject.
+pub fn rest_skeleton(
+    bvh: &Bvh,
+    map: &JointMap,
+    scale: Option<f32>,
+) -> Result<RestSkeleton, RetargetError> {
+    let rig = Rig::new(bvh, map, scale)?;
+    let root = rig.rest[rig.source[0].unwrap_or(0)];
+    let mut joints = [Vec3::ZERO; BODY_COUNT];
+    let mut tips = [Vec3::ZERO; BODY_COUNT];
+    for b in Body::ALL {
+        let j = rig.source[b.index()].ok_or(RetargetError::Unmapped(b.joint_name()))?;
+        joints[b.index()] = rig.to_metres(rig.rest[j] - root);
+        let tip = rig.source_tip(bvh, b).unwrap_or(rig.rest[j]);
+        tips[b.index()] = rig.to_metres(tip - root);
+    }
+    Ok(RestSkeleton { joints, tips })
+}
+
+/// Retargets every frame of `bvh` onto `character` (see the module docs).
+pub fn retarget(
+    bvh: &Bvh,
+    map: &JointMap,
+    character: &Character,
+    options: &RetargetOptions,
+    name: &str,
+) -> Result<Clip, RetargetError> {
+    let rig = Rig::new(bvh, map, options.scale)?;
+    let f = rig.to_character;
+    let f_inv = f.inverse();
+    let corrections: [Quat; BODY_COUNT] = std::array::from_fn(|i| {
+        let b = Body::ALL[i];
+        let (Some(j), Some(tip)) = (rig.source[i], rig.source_tip(bvh, b)) else {
+            return Quat::IDENTITY;
+        };
+        let d_source = f * (tip - rig.rest[j]);
+        let d_character = character.tips[i];
+        if b == Body::Pelvis
+            || d_source.length_squared() < 1e-12
+            || d_character.length_squared() < 1e-12
+        {
+            Quat::IDENTITY
+        } else {
+            Quat::from_rotation_arc(d_character.normalize(), d_source.normalize())
+        }
+    });
+    let source_legs = rig.leg_length();
+    let ratio = if source_legs > 1e-6 {
+        character.leg_length / source_legs
+    } else {
+        1.0
+    };
+    let root = rig.source[0].unwrap_or(0);
+
+    let mut poses = Vec::with_capacity(bvh.frame_count());
+    let mut world = [Quat::IDENTITY; BODY_COUNT];
+    for frame in 0..bvh.frame_count() {
+        let (rot, pos) = bvh.world_transforms(frame);
+        let mut pose = Pose::identity(f * pos[root] * (rig.scale * ratio));
+        for b in Body::ALL {
+            let i = b.index();
+            let parent = b.parent().map(|p| world[p.index()]);
+            world[i] = match rig.source[i] {
+                Some(j) => (f * rot[j] * f_inv * corrections[i]).normalize(),
+                None => parent.unwrap_or(Quat::IDENTITY),
+            };
+            pose.rotations[i] = match parent {
+                Some(p) => (p.inverse() * world[i]).normalize(),
+                None => world[i],
+            };
+        }
+        poses.push(pose);
+    }
+    let mut clip = Clip::new(name, bvh.fps(), poses)?;
+    if options.ground {
+        clip = ground(clip, character);
+    }
+    Ok(clip)
+}
+
+/// Shifts `clip` vertically so its lowest body point over all frames is at y = 0.
+pub fn ground(clip: Clip, character: &Character) -> Clip {
+    let lowest = clip
+        .poses()
+        .iter()
+        .map(|p| character.lowest_point(p))
+        .fold(f32::INFINITY, f32::min);
+    let poses = clip
+        .poses()
+        .iter()
+        .map(|p| Pose {
+            root_position: p.root_position - Vec3::Y * lowest,
+            ..*p
+        })
+        .collect();
+    Clip::from_parts(clip.name.clone(), clip.fps(), poses)
+}
+
+/// True when `bvh` is written on the character's own skeleton (joints named by the bodies, with
+/// the character's parent structure), as [`crate::motion::bvh::write_clip`] writes it.
+pub fn is_character_skeleton(bvh: &Bvh) -> bool {
+    Body::ALL.iter().all(|b| {
+        let Some(j) = bvh.find(b.name()) else {
+            return false;
+        };
+        let parent_name = bvh.joints[j].parent.map(|p| bvh.joints[p].name.as_str());
+        parent_name == b.parent().map(Body::name)
+    })
+}
+
+/// Decodes a BVH on the character's own skeleton directly (no scaling, axes or grounding):
+/// the root position from the pelvis' translation, each body's rotation from its joint.
+pub fn decode_character_skeleton(bvh: &Bvh, name: &str) -> Result<Clip, RetargetError> {
+    let index: [usize; BODY_COUNT] =
+        std::array::from_fn(|i| bvh.find(Body::ALL[i].name()).unwrap_or(0));
+    let poses = (0..bvh.frame_count())
+        .map(|f| Pose {
+            root_position: bvh.local_translation(index[0], f),
+            rotations: std::array::from_fn(|i| bvh.local_rotation(index[i], f)),
+        })
+        .collect();
+    Ok(Clip::new(name, bvh.fps(), poses)?)
+}
+
+/// Imports a BVH onto `character`: a file on the character's own skeleton (and no map given)
+/// decodes directly; anything else retargets through `map` (the CMU map when `None`).
+pub fn import(
+    bvh: &Bvh,
+    map: Option<&JointMap>,
+    character: &Character,
+    options: &RetargetOptions,
+    name: &str,
+) -> Result<Clip, RetargetError> {
+    match map {
+        None if is_character_skeleton(bvh) => decode_character_skeleton(bvh, name),
+        None => retarget(bvh, &JointMap::cmu(), character, options, name),
+        Some(m) => retarget(bvh, m, character, options, name),
+    }
+}
