@@ -470,7 +470,9 @@ pub struct Character {
     pub limits: [JointLimits; BODY_COUNT],
     /// Standing height in the rest pose, sole to the top of the head, metres.
     pub height: f32,
-    /// Rest height of the root joint above the soles, metres ("leg length" for retargeting).
+    /// Leg length for retargeting, metres: the root's height above the hip joint, plus thigh and
+    /// shin lengths, plus the ankle's height above the sole (the root height of a straight-legged
+    /// stance, whatever the rest pose's leg splay).
     pub leg_length: f32,
 }
 
@@ -579,7 +581,11 @@ impl Character {
             _ => head.position.y,
         };
         character.height = head_top.max(head.position.y + character.tips[Body::Head.index()].y);
-        character.leg_length = character.joint_offsets[0].y;
+        let hip = character.joint_offsets[Body::ThighL.index()];
+        character.leg_length = -hip.y
+            + character.joint_offsets[Body::ShinL.index()].length()
+            + character.joint_offsets[Body::FootL.index()].length()
+            - character.tips[Body::FootL.index()].y;
         character
     }
 

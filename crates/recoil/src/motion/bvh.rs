@@ -699,76 +699,203 @@ fn parse_values(
     Ok(values)
 }
 
-/// Writes `clip` as BVH on `character`'s skeleton: ROOT `pelvis`, one JOINT per body named by
-/// the body (its rotation is the joint into that body), End Sites after the head, forearms
-/// (hand tip) and feet (toe); metres; rotation channels `Zrotation Xrotation Yrotation`.
-/// Re-importing gives the same poses (within 1e-6 rad / 1e-6 m).
-pub fn write_clip(clip: &Clip, character: &Character) -> String {
-    let mut s = String::with_capacity(4096 + clip.frame_count() * 14 * 40);
-    s.push_str("HIERARCHY\n");
-    write_joint(&mut s, character, Body::Pelvis, 0);
-    let _ = writeln!(
-        s,
-        "MOTION\nFrames: {}\nFrame Time: {:.9}",
-        clip.frame_count(),
-        clip.frame_time()
-    );
-    for pose in clip.poses() {
-        let r = pose.root_position;
-        let _ = write!(s, "{:.6} {:.6} {:.6}", r.x, r.y, r.z);
-        for q in &pose.rotations {
-            let (z, x, y) = q.as_dquat().normalize().to_euler(EulerRot::ZXY);
-            let _ = write!(
-                s,
-                " {:.6} {:.6} {:.6}",
-                z.to_degrees(),
-                x.to_degrees(),
-                y.to_degrees()
-            );
-        }
-        s.push('\n');
+/// Why [`Bvh::new`] refused its parts.
+fn invalid(message: String) -> BvhError {
+    BvhError {
+        file: "<constructed>".into(),
+        line: 0,
+        kind: BvhErrorKind::Unexpected {
+            expected: "a valid hierarchy".into(),
+            found: message,
+        },
     }
-    s
 }
 
-fn write_joint(s: &mut String, character: &Character, body: Body, depth: usize) {
-    let pad = "\t".repeat(depth);
-    let o = if body == Body::Pelvis {
-        Vec3::ZERO
-    } else {
-        character.joint_offsets[body.index()]
-    };
-    let kind = if body == Body::Pelvis {
-        "ROOT"
-    } else {
-        "JOINT"
-    };
-    let _ = writeln!(
-        s,
-        "{pad}{kind} {}\n{pad}{{\n{pad}\tOFFSET {:.6} {:.6} {:.6}",
-        body.name(),
-        o.x,
-        o.y,
-        o.z
-    );
-    if body == Body::Pelvis {
+impl Bvh {
+    /// A BVH from parts: `joints` in depth-first order (each joint's parent already open), and
+    /// `values` holding whole frames of all channels. Channel indices are recomputed.
+    pub fn new(
+        mut joints: Vec<BvhJoint>,
+        frame_time: f64,
+        values: Vec<f32>,
+    ) -> Result<Bvh, BvhError> {
+        let mut open: Vec<usize> = Vec::new();
+        let mut channel_count = 0;
+        for (i, j) in joints.iter_mut().enumerate() {
+            match j.parent {
+                None if i == 0 => {}
+                None => return Err(invalid(format!("joint {i} '{}' is a second root", j.name))),
+                Some(p) => {
+                    while open.last().is_some_and(|&top| top != p) {
+                        open.pop();
+                    }
+                    if open.is_empty() {
+                        return Err(invalid(format!(
+                            "joint {i} '{}' does not follow its parent depth-first",
+                            j.name
+                        )));
+                    }
+                }
+            }
+            if j.end_site && !j.channels.is_empty() {
+                return Err(invalid(format!("End Site '{}' has channels", j.name)));
+            }
+            if !j.end_site {
+                open.push(i);
+            }
+            j.first_channel = channel_count;
+            channel_count += j.channels.len();
+        }
+        if joints.is_empty()
+            || channel_count == 0
+            || values.is_empty()
+            || values.len() % channel_count != 0
+        {
+            return Err(invalid(format!(
+                "{} values do not make whole frames of {channel_count} channels",
+                values.len()
+            )));
+        }
+        if !(frame_time.is_finite() && frame_time > 0.0 && frame_time <= MAX_FRAME_TIME_S) {
+            return Err(invalid(format!("frame time {frame_time}")));
+        }
+        Ok(Bvh {
+            joints,
+            frame_time,
+            channel_count,
+            values,
+        })
+    }
+
+    /// The motion values, frame after frame.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// BVH text of this file. Values are written in their shortest exact form, so parsing the
+    /// text gives back the same `Bvh`.
+    pub fn to_text(&self) -> String {
+        let mut s = String::with_capacity(self.joints.len() * 80 + self.values.len() * 10);
+        s.push_str("HIERARCHY\n");
+        let mut open: Vec<usize> = Vec::new();
+        let close = |s: &mut String, depth: usize| {
+            let _ = writeln!(s, "{}}}", "\t".repeat(depth));
+        };
+        for (i, j) in self.joints.iter().enumerate() {
+            while let Some(&top) = open.last() {
+                if Some(top) == j.parent {
+                    break;
+                }
+                open.pop();
+                close(&mut s, open.len());
+            }
+            let pad = "\t".repeat(open.len());
+            let o = j.offset;
+            if j.end_site {
+                let _ = writeln!(
+                    s,
+                    "{pad}End Site\n{pad}{{\n{pad}\tOFFSET {} {} {}\n{pad}}}",
+                    o.x, o.y, o.z
+                );
+                continue;
+            }
+            let kind = if i == 0 { "ROOT" } else { "JOINT" };
+            let _ = writeln!(
+                s,
+                "{pad}{kind} {}\n{pad}{{\n{pad}\tOFFSET {} {} {}",
+                j.name, o.x, o.y, o.z
+            );
+            let names: Vec<String> = j.channels.iter().map(|c| format!("{c:?}")).collect();
+            let _ = writeln!(s, "{pad}\tCHANNELS {} {}", names.len(), names.join(" "));
+            open.push(i);
+        }
+        while !open.is_empty() {
+            open.pop();
+            close(&mut s, open.len());
+        }
         let _ = writeln!(
             s,
-            "{pad}\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+            "MOTION\nFrames: {}\nFrame Time: {}",
+            self.frame_count(),
+            self.frame_time
         );
-    } else {
-        let _ = writeln!(s, "{pad}\tCHANNELS 3 Zrotation Xrotation Yrotation");
+        for f in 0..self.frame_count() {
+            let line: Vec<String> = self.frame(f).iter().map(|v| v.to_string()).collect();
+            s.push_str(&line.join(" "));
+            s.push('\n');
+        }
+        s
     }
-    for child in Body::ALL.iter().filter(|c| c.parent() == Some(body)) {
-        write_joint(s, character, *child, depth + 1);
+
+    /// `clip` on `character`'s skeleton: ROOT `pelvis`, one JOINT per body named by the body
+    /// (its rotation is the joint into that body), End Sites after the head, forearms (hand tip)
+    /// and feet (toe); metres; channels `Zrotation Xrotation Yrotation` (the root also
+    /// `Xposition Yposition Zposition` first, its offset zero).
+    pub fn from_clip(clip: &Clip, character: &Character) -> Bvh {
+        use Channel::*;
+        let mut joints = Vec::with_capacity(20);
+        let mut order = Vec::with_capacity(crate::character::BODY_COUNT);
+        // Depth-first, children in body order.
+        let mut stack = vec![(Body::Pelvis, None::<usize>)];
+        while let Some((body, parent)) = stack.pop() {
+            let index = joints.len();
+            let root = body == Body::Pelvis;
+            joints.push(BvhJoint {
+                name: body.name().to_string(),
+                parent,
+                offset: if root {
+                    Vec3::ZERO
+                } else {
+                    character.joint_offsets[body.index()]
+                },
+                channels: if root {
+                    vec![
+                        Xposition, Yposition, Zposition, Zrotation, Xrotation, Yrotation,
+                    ]
+                } else {
+                    vec![Zrotation, Xrotation, Yrotation]
+                },
+                first_channel: 0,
+                end_site: false,
+                line: 0,
+            });
+            order.push(body);
+            if body.is_end() {
+                joints.push(BvhJoint {
+                    name: format!("{}_end", body.name()),
+                    parent: Some(index),
+                    offset: character.tips[body.index()],
+                    channels: Vec::new(),
+                    first_channel: 0,
+                    end_site: true,
+                    line: 0,
+                });
+            }
+            for child in Body::ALL.iter().rev().filter(|c| c.parent() == Some(body)) {
+                stack.push((*child, Some(index)));
+            }
+        }
+        let mut values = Vec::with_capacity(clip.frame_count() * (3 + 3 * order.len()));
+        for pose in clip.poses() {
+            values.extend(pose.root_position.to_array());
+            for body in &order {
+                let (z, x, y) = pose.rotations[body.index()]
+                    .as_dquat()
+                    .normalize()
+                    .to_euler(EulerRot::ZXY);
+                values.extend([
+                    z.to_degrees() as f32,
+                    x.to_degrees() as f32,
+                    y.to_degrees() as f32,
+                ]);
+            }
+        }
+        Bvh::new(joints, 1.0 / clip.fps() as f64, values).expect("a clip makes a valid BVH")
     }
-    if body.is_end() {
-        let t = character.tips[body.index()];
-        let _ = writeln!(
-            s,
-            "{pad}\tEnd Site\n{pad}\t{{\n{pad}\t\tOFFSET {:.6} {:.6} {:.6}\n{pad}\t}}",
-            t.x, t.y, t.z
-        );
-    }
-    let _ = writeln!(s, "{pad}}}");
+}
+
+/// Writes `clip` as BVH text on `character`'s skeleton ([`Bvh::from_clip`]). Re-importing gives
+/// the same poses (within 1e-5 rad / 1e-6 m).
+pub fn write_clip(clip: &Clip, character: &Character) -> String {
+    Bvh::from_clip(clip, character).to_text()
 }

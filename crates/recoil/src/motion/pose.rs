@@ -50,7 +50,8 @@ impl Pose {
 }
 
 /// Angle (radians, in [0, π]) of the rotation taking `a` to `b`.
+/// (Computed as 2·atan2(|v|, |w|) of a⁻¹b, accurate for tiny angles, unlike acos of the dot.)
 pub fn rotation_angle_between(a: Quat, b: Quat) -> f32 {
-    let d = a.dot(b).abs().min(1.0);
-    2.0 * d.acos()
+    let d = a.inverse() * b;
+    2.0 * d.xyz().length().atan2(d.w.abs())
 }

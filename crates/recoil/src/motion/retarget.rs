@@ -9,12 +9,13 @@
 //!   +X- or +Z-forward sources both land facing +Z.
 //! - Each mapped joint gets a constant rest correction, the rotation taking the character's rest
 //!   segment direction onto the source's, so that bone directions in the world match (an
-//!   arms-down rest pose drives a T-pose character correctly).
+//!   arms-down rest pose drives a T-pose character correctly). Feet are corrected in yaw only:
+//!   rest soles are flat whatever height a skeleton's toe end site has.
 //! - Units: metres per source unit from the `--scale` option, else the map's `scale`, else
 //!   inferred from the rest skeleton's height (already metres if it is within
 //!   [`METRES_HEIGHT_RANGE`], otherwise scaled to a [`DEFAULT_SUBJECT_HEIGHT_M`] subject).
-//! - Root translation scales by the leg-length ratio (root height above the soles in the rest
-//!   pose, character over source), and the feet are put on the ground: the clip is shifted so
+//! - Root translation scales by the leg-length ratio (root above hip + thigh + shin + ankle above
+//!   sole, character over source: [`crate::Character::leg_length`]), and the feet are put on the ground: the clip is shifted so
 //!   that its lowest body point over all frames touches y = 0.
 
 use crate::character::{BODY_COUNT, Body, Character, RestSkeleton};
@@ -232,16 +233,39 @@ impl Rig {
         moved.then(|| self.rest[j])
     }
 
-    /// Root height above the lowest rest point, metres.
-    fn leg_length(&self) -> f32 {
+    /// Leg length in metres, measured along the left leg so that a rest stance with splayed
+    /// legs reads the same as a straight one: the root's height above the hip joint, plus thigh
+    /// and shin lengths, plus the ankle's height above the lowest point of the foot. Without
+    /// mapped legs: the root's rest height above the lowest rest point.
+    fn leg_length(&self, bvh: &Bvh) -> f32 {
         let up = self.to_character.inverse() * Vec3::Y;
-        let root = self.rest[self.source[0].unwrap_or(0)].dot(up);
-        let lowest = self
-            .rest
-            .iter()
-            .map(|p| p.dot(up))
-            .fold(f32::INFINITY, f32::min);
-        (root - lowest) * self.scale
+        let root = self.rest[self.source[0].unwrap_or(0)];
+        let chain = [Body::ThighL, Body::ShinL, Body::FootL].map(|b| self.source[b.index()]);
+        let units = if let [Some(hip), Some(knee), Some(ankle)] = chain {
+            let mut foot_lowest = self.rest[ankle].dot(up);
+            for (i, j) in bvh.joints.iter().enumerate() {
+                let mut a = j.parent;
+                while let Some(p) = a {
+                    if p == ankle {
+                        foot_lowest = foot_lowest.min(self.rest[i].dot(up));
+                        break;
+                    }
+                    a = bvh.joints[p].parent;
+                }
+            }
+            (root - self.rest[hip]).dot(up)
+                + self.rest[hip].distance(self.rest[knee])
+                + self.rest[knee].distance(self.rest[ankle])
+                + (self.rest[ankle].dot(up) - foot_lowest)
+        } else {
+            root.dot(up)
+                - self
+                    .rest
+                    .iter()
+                    .map(|p| p.dot(up))
+                    .fold(f32::INFINITY, f32::min)
+        };
+        units * self.scale
     }
 }
 
@@ -296,8 +320,14 @@ pub fn retarget(
         let (Some(j), Some(tip)) = (rig.source[i], rig.source_tip(bvh, b)) else {
             return Quat::IDENTITY;
         };
-        let d_source = f * (tip - rig.rest[j]);
-        let d_character = character.tips[i];
+        let mut d_source = f * (tip - rig.rest[j]);
+        let mut d_character = character.tips[i];
+        if matches!(b, Body::FootL | Body::FootR) {
+            // Rest soles are flat in every capture; where the toe end site sits (top or bottom
+            // of the toe) says nothing about pitch, so only the foot's yaw is corrected.
+            d_source.y = 0.0;
+            d_character.y = 0.0;
+        }
         if b == Body::Pelvis
             || d_source.length_squared() < 1e-12
             || d_character.length_squared() < 1e-12
@@ -307,7 +337,7 @@ pub fn retarget(
             Quat::from_rotation_arc(d_character.normalize(), d_source.normalize())
         }
     });
-    let source_legs = rig.leg_length();
+    let source_legs = rig.leg_length(bvh);
     let ratio = if source_legs > 1e-6 {
         character.leg_length / source_legs
     } else {
