@@ -749,7 +749,7 @@ impl Bvh {
         if joints.is_empty()
             || channel_count == 0
             || values.is_empty()
-            || values.len() % channel_count != 0
+            || !values.len().is_multiple_of(channel_count)
         {
             return Err(invalid(format!(
                 "{} values do not make whole frames of {channel_count} channels",
