@@ -64,6 +64,9 @@ enum Command {
         mirror: bool,
         #[arg(long, value_name = "OUT.bvh")]
         out: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
     },
     /// Draw a filmstrip of a clip to PNG.
     Render {
@@ -84,11 +87,32 @@ enum Command {
         frames: usize,
         #[arg(long, value_name = "OUT.png")]
         out: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
     },
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help, --version
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            // clap's message is several lines (usage, tips): keep the first, point to --help.
+            let text = e.to_string();
+            let first = text
+                .lines()
+                .next()
+                .unwrap_or("invalid arguments")
+                .trim_start_matches("error: ");
+            eprintln!("recoil: error: {first} (see recoil --help)");
+            return ExitCode::from(2);
+        }
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -117,16 +141,26 @@ fn run(cli: Cli) -> Result<()> {
             out,
             json,
         } => cmd_import(&library.character, &file, map.as_deref(), scale, &out, json),
-        Command::Export { clip, mirror, out } => {
+        Command::Export {
+            clip,
+            mirror,
+            out,
+            json,
+        } => {
             let clip = library.clip(&clip, mirror)?;
             write_file(&out, write_clip(&clip, &library.character).as_bytes())?;
-            println!(
-                "wrote {} ({} frames, {:.2} s)",
-                out.display(),
-                clip.frame_count(),
-                clip.duration()
-            );
-            Ok(())
+            report(
+                json,
+                json!({"output": out.display().to_string(), "mirrored": mirror, "clip": clip_json(&clip)}),
+                || {
+                    format!(
+                        "wrote {} ({} frames, {:.2} s)",
+                        out.display(),
+                        clip.frame_count(),
+                        clip.duration()
+                    )
+                },
+            )
         }
         Command::Render {
             clip,
@@ -135,26 +169,44 @@ fn run(cli: Cli) -> Result<()> {
             mirror,
             frames,
             out,
+            json,
         } => {
             let mut clip = match (clip, bvh) {
                 (Some(name), _) => library.clip(&name, mirror)?,
-                (None, Some(file)) => import_file(&library.character, &file, map.as_deref(), None)?,
+                (None, Some(file)) => {
+                    let clip = import_file(&library.character, &file, map.as_deref(), None)?;
+                    if mirror {
+                        recoil::motion::mirror_clip(&clip)
+                    } else {
+                        clip
+                    }
+                }
                 (None, None) => bail!("give --clip NAME or --bvh FILE"),
             };
-            if mirror && map.is_some() {
-                clip = recoil::motion::mirror_clip(&clip);
-            }
-            let title = format!("{}{}", clip.name, if mirror { " (mirrored)" } else { "" });
+            clip.name = format!("{}{}", clip.name, if mirror { " (mirrored)" } else { "" });
             let options = FilmstripOptions {
-                title: Some(title),
+                title: Some(clip.name.clone()),
                 ..FilmstripOptions::default()
             };
             let png = filmstrip_png(&library.character, &clip, frames, &options)?;
             write_file(&out, &png)?;
-            println!("wrote {} ({frames} frames of {})", out.display(), clip.name);
-            Ok(())
+            report(
+                json,
+                json!({"output": out.display().to_string(), "panels": frames, "clip": clip_json(&clip)}),
+                || format!("wrote {} ({frames} frames of {})", out.display(), clip.name),
+            )
         }
     }
+}
+
+/// Prints `value` as JSON, or the human line.
+fn report(json: bool, value: Value, human: impl FnOnce() -> String) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(&value)?);
+    } else {
+        println!("{}", human());
+    }
+    Ok(())
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -200,23 +252,20 @@ fn cmd_import(
 ) -> Result<()> {
     let clip = import_file(character, file, map, scale)?;
     write_file(out, write_clip(&clip, character).as_bytes())?;
-    let report = json!({
+    let value = json!({
         "input": file.display().to_string(),
         "output": out.display().to_string(),
         "clip": clip_json(&clip),
     });
-    if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        println!(
+    report(json, value, || {
+        format!(
             "wrote {} ({} frames at {} fps, {:.2} s)",
             out.display(),
             clip.frame_count(),
             clip.fps(),
             clip.duration()
-        );
-    }
-    Ok(())
+        )
+    })
 }
 
 /// Frames, fps, duration and root travel (metres; forward and lateral in the first frame's

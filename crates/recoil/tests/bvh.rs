@@ -323,10 +323,7 @@ fn bad_hierarchies() {
     ));
     // Unbalanced braces: one '}' too few, one too many.
     let missing = SMALL.replacen("\t}\n}\nMOTION", "\t}\nMOTION", 1);
-    assert!(matches!(
-        parse_err(&missing).1,
-        BvhErrorKind::Unexpected { .. } | BvhErrorKind::Truncated(_)
-    ));
+    assert_eq!(parse_err(&missing), (15, BvhErrorKind::Unclosed(1)));
     let extra = SMALL.replacen("}\nMOTION", "}\n}\nMOTION", 1);
     assert_eq!(parse_err(&extra), (16, BvhErrorKind::UnbalancedClose));
     assert_eq!(

@@ -127,6 +127,8 @@ pub enum BvhErrorKind {
     BadChannelCount(String),
     #[error("channel {0:?} listed twice on one joint")]
     DuplicateChannel(Channel),
+    #[error("MOTION while {0} joint(s) are still open ('{{' without '}}')")]
+    Unclosed(usize),
     #[error("'}}' without a matching '{{'")]
     UnbalancedClose,
     #[error("joint name '{0}' defined twice")]
@@ -605,16 +607,8 @@ fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>, BvhError> {
             "}" => {
                 open.pop();
             }
-            "{" => {
-                return Err(p.err(
-                    line,
-                    BvhErrorKind::Unexpected {
-                        expected: "OFFSET, CHANNELS, JOINT, End Site or '}'".into(),
-                        found: show(t),
-                    },
-                ));
-            }
             "ROOT" => return Err(p.err(line, BvhErrorKind::SecondRoot)),
+            "MOTION" => return Err(p.err(line, BvhErrorKind::Unclosed(open.len()))),
             _ => {
                 return Err(p.err(
                     line,

@@ -1,0 +1,400 @@
+//! The `recoil` binary: JSON interfaces, files written, and one readable error line (never a
+//! panic) for bad input.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn recoil(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_recoil"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+fn assets() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("recoil-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn json_of(out: &Output) -> Value {
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("valid JSON")
+}
+
+/// Asserts a failure with exactly one readable line on stderr and no panic.
+fn assert_clean_failure(out: &Output, mentions: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "should fail: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(err.starts_with("recoil: error: "), "{err}");
+    assert!(err.contains(mentions), "'{mentions}' in: {err}");
+}
+
+#[test]
+fn library_json_lists_entries_in_both_mirrors_and_base_motions() {
+    let v = json_of(&recoil(&["library", "--json"]));
+    let entries = v["entries"].as_array().unwrap();
+    assert!(entries.len() >= 16);
+    for e in entries {
+        for key in [
+            "name",
+            "strategy",
+            "mirrored",
+            "frames",
+            "fps",
+            "duration_s",
+        ] {
+            assert!(!e[key].is_null(), "{key} in {e}");
+        }
+        let twin = entries.iter().filter(|o| o["name"] == e["name"]).count();
+        assert_eq!(twin, 2, "{} in both mirrors", e["name"]);
+    }
+    let kinds: Vec<&str> = v["base_motions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["kind"].as_str().unwrap())
+        .collect();
+    assert!(kinds.contains(&"walk") && kinds.contains(&"idle"));
+    for m in v["base_motions"].as_array().unwrap() {
+        for key in ["name", "kind", "frames", "fps"] {
+            assert!(!m[key].is_null(), "{key} in {m}");
+        }
+    }
+    let with_character = json_of(&recoil(&["library", "--json", "--character"]));
+    let mass = with_character["character"]["total_mass_kg"]
+        .as_f64()
+        .unwrap();
+    assert!((65.0..75.0).contains(&mass));
+    assert_eq!(
+        with_character["character"]["bodies"]
+            .as_array()
+            .unwrap()
+            .len(),
+        14
+    );
+    // The same from the assets folder.
+    let dir = json_of(&recoil(&[
+        "--library",
+        assets().to_str().unwrap(),
+        "library",
+        "--json",
+    ]));
+    assert_eq!(dir["entries"], v["entries"]);
+}
+
+#[test]
+fn library_text_prints_the_character() {
+    let out = recoil(&["library", "--character"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("kg") && text.contains("fall_forward") && text.contains("base motion: walk"),
+        "{text}"
+    );
+}
+
+#[test]
+fn export_import_render_round_trip() {
+    let dir = scratch("roundtrip");
+    let exported = dir.join("step.bvh");
+    let v = json_of(&recoil(&[
+        "export",
+        "--clip",
+        "step_forward",
+        "--mirror",
+        "--out",
+        exported.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(v["mirrored"], true);
+    let again = dir.join("again.bvh");
+    let v2 = json_of(&recoil(&[
+        "import",
+        exported.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(v2["clip"]["frames"], v["clip"]["frames"]);
+    // Exported → imported → exported is a fixed point (same text up to float printing).
+    let a = std::fs::read_to_string(&exported).unwrap();
+    let b = std::fs::read_to_string(&again).unwrap();
+    assert_eq!(a.lines().count(), b.lines().count());
+    let png = dir.join("walk.png");
+    let r = json_of(&recoil(&[
+        "render",
+        "--clip",
+        "walk",
+        "--frames",
+        "5",
+        "--out",
+        png.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(r["panels"], 5);
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    assert_eq!(width, 5 * 220);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn imports_another_skeleton_with_a_joint_map() {
+    let dir = scratch("deepmimic");
+    let out = dir.join("walk.bvh");
+    let map = assets().join("maps/deepmimic.toml");
+    let src = assets().join("deepmimic/humanoid3d_walk.bvh");
+    let v = json_of(&recoil(&[
+        "import",
+        src.to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    assert!(v["clip"]["travel_forward_m"].as_f64().unwrap() > 1.0, "{v}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.starts_with("HIERARCHY\nROOT pelvis"));
+    let png = dir.join("walk.png");
+    assert!(
+        recoil(&[
+            "render",
+            "--bvh",
+            src.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "--out",
+            png.to_str().unwrap()
+        ])
+        .status
+        .success()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+const GOOD: &str = "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n\tJOINT Leg\n\t{\n\t\tOFFSET 0 -1 0\n\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 -1 0\n\t\t}\n\t}\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n0 1 0 0 0 0 10 20 30\n1 1 0 0 0 0 0 0 0\n";
+
+#[test]
+fn every_class_of_malformed_bvh_is_one_clean_error_line() {
+    let dir = scratch("malformed");
+    let motion = GOOD.find("MOTION").unwrap();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("empty", Vec::new(), "empty"),
+        (
+            "binary",
+            vec![0x7f, b'E', b'L', b'F', 0xff, 0x00, 0xc3, 0x28],
+            "not a text file",
+        ),
+        ("truncated", GOOD.as_bytes()[..GOOD.len() / 2].to_vec(), ":"),
+        (
+            "wrong_count",
+            GOOD.replace("10 20 30\n", "10 20\n").into_bytes(),
+            ":19: a frame line holds 8 values",
+        ),
+        (
+            "nan",
+            GOOD.replace("10 20 30", "10 NaN 30").into_bytes(),
+            "not finite",
+        ),
+        (
+            "inf",
+            GOOD.replace("10 20 30", "10 inf 30").into_bytes(),
+            "not finite",
+        ),
+        (
+            "absurd",
+            GOOD.replace("10 20 30", "10 3e20 30").into_bytes(),
+            "absurd",
+        ),
+        (
+            "unknown_channel",
+            GOOD.replace(
+                "Zrotation Xrotation Yrotation\n\t\tEnd",
+                "Zrotation Xrotation Qrotation\n\t\tEnd",
+            )
+            .into_bytes(),
+            "unknown channel",
+        ),
+        (
+            "unbalanced_open",
+            GOOD.replacen("\t}\n}\nMOTION", "\t}\nMOTION", 1)
+                .into_bytes(),
+            ":15: MOTION while 1 joint(s) are still open",
+        ),
+        (
+            "unbalanced_close",
+            GOOD.replacen("}\nMOTION", "}\n}\nMOTION", 1).into_bytes(),
+            "without a matching",
+        ),
+        ("no_motion", GOOD.as_bytes()[..motion].to_vec(), "no MOTION"),
+        (
+            "zero_frame_time",
+            GOOD.replace("Frame Time: 0.0333333", "Frame Time: 0")
+                .into_bytes(),
+            "frame time",
+        ),
+        (
+            "negative_frame_time",
+            GOOD.replace("Frame Time: 0.0333333", "Frame Time: -0.03")
+                .into_bytes(),
+            "frame time",
+        ),
+        (
+            "frame_count_low",
+            GOOD.replace("Frames: 2", "Frames: 1").into_bytes(),
+            "Frames: declares",
+        ),
+        (
+            "frame_count_high",
+            GOOD.replace("Frames: 2", "Frames: 99999999999")
+                .into_bytes(),
+            "Frames: says 99999999999",
+        ),
+    ];
+    for (name, bytes, mentions) in cases {
+        let path = dir.join(format!("{name}.bvh"));
+        std::fs::write(&path, &bytes).unwrap();
+        let out = recoil(&[
+            "import",
+            path.to_str().unwrap(),
+            "--out",
+            dir.join("out.bvh").to_str().unwrap(),
+        ]);
+        assert_clean_failure(&out, mentions);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains(&format!("{name}.bvh")),
+            "names the file: {err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn other_bad_input_is_one_clean_error_line() {
+    let dir = scratch("bad");
+    let out_bvh = dir.join("o.bvh");
+    let out_bvh = out_bvh.to_str().unwrap();
+    assert_clean_failure(
+        &recoil(&["import", "/nonexistent/walk.bvh", "--out", out_bvh]),
+        "cannot read",
+    );
+    assert_clean_failure(
+        &recoil(&["export", "--clip", "moonwalk", "--out", out_bvh]),
+        "no clip named 'moonwalk'",
+    );
+    assert_clean_failure(
+        &recoil(&[
+            "render",
+            "--clip",
+            "walk",
+            "--frames",
+            "0",
+            "--out",
+            dir.join("x.png").to_str().unwrap(),
+        ]),
+        "frames",
+    );
+    assert_clean_failure(
+        &recoil(&[
+            "render",
+            "--clip",
+            "walk",
+            "--frames",
+            "5000",
+            "--out",
+            dir.join("x.png").to_str().unwrap(),
+        ]),
+        "frames",
+    );
+    let walk = assets().join("cmu/35_04_walk_30fps.bvh");
+    let map = dir.join("map.toml");
+    std::fs::write(&map, "[joints]\nroot = \"Hips\"\nelbow = \"LeftForeArm\"\n").unwrap();
+    assert_clean_failure(
+        &recoil(&[
+            "import",
+            walk.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "--out",
+            out_bvh,
+        ]),
+        "'elbow' is not a character joint",
+    );
+    std::fs::write(&map, "[joints]\nroot = \"Pelvis\"\n").unwrap();
+    assert_clean_failure(
+        &recoil(&[
+            "import",
+            walk.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "--out",
+            out_bvh,
+        ]),
+        "no such joint",
+    );
+    std::fs::write(&map, [0xff, 0xfe, 0x00]).unwrap();
+    assert_clean_failure(
+        &recoil(&[
+            "import",
+            walk.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "--out",
+            out_bvh,
+        ]),
+        "map",
+    );
+    assert_clean_failure(
+        &recoil(&[
+            "import",
+            walk.to_str().unwrap(),
+            "--scale=-2",
+            "--out",
+            out_bvh,
+        ]),
+        "scale",
+    );
+    assert_clean_failure(
+        &recoil(&[
+            "import",
+            walk.to_str().unwrap(),
+            "--scale",
+            "NaN",
+            "--out",
+            out_bvh,
+        ]),
+        "scale",
+    );
+    assert_clean_failure(&recoil(&["import"]), "required");
+    assert_clean_failure(
+        &recoil(&[
+            "render", "--clip", "walk", "--frames", "many", "--out", "x.png",
+        ]),
+        "many",
+    );
+    assert_clean_failure(
+        &recoil(&["--library", dir.to_str().unwrap(), "library"]),
+        "library.toml",
+    );
+    std::fs::write(dir.join("library.toml"), "[character]\nsource = 3\n").unwrap();
+    assert_clean_failure(
+        &recoil(&["--library", dir.to_str().unwrap(), "library"]),
+        "manifest",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
