@@ -305,8 +305,9 @@ pub struct MassProperties {
     pub inertia: Mat3,
 }
 
-/// Range of a joint's rotation per axis of the parent frame (radians), the form rapier's
-/// spherical joint takes (`limits(JointAxis::AngX, [min, max])`). In the rest pose (all
+/// Range of a joint's rotation per axis of the parent frame (radians, measured by
+/// [`JointLimits::angles`]), the form rapier's spherical joint takes
+/// (`limits(JointAxis::AngX, [min, max])`). In the rest pose (all
 /// limits contain 0) +X rotation bends the trunk, hips and neck forward, flexes the knee and
 /// points the toe down; for the left arm (along +X) +Z raises the arm and −Y swings it forward.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -323,6 +324,19 @@ impl JointLimits {
         }
     }
 
+    /// The per-axis angles a local rotation is measured by: the components of its rotation
+    /// vector (axis × angle, radians, shortest arc) in the parent frame.
+    pub fn angles(q: Quat) -> Vec3 {
+        let q = if q.w < 0.0 { -q } else { q };
+        q.to_scaled_axis()
+    }
+
+    /// True when `q`'s [`JointLimits::angles`] lie within the limits on every axis.
+    pub fn contains(&self, q: Quat) -> bool {
+        let a = JointLimits::angles(q);
+        a.cmpge(self.min).all() && a.cmple(self.max).all()
+    }
+
     /// The left↔right mirror image (X ranges stay, Y and Z ranges negate).
     pub fn mirrored(self) -> Self {
         JointLimits {
@@ -332,32 +346,34 @@ impl JointLimits {
     }
 }
 
-/// Humane joint limits of the left side and the spine, in radians per parent-frame axis
-/// (X, Y, Z); the right side is mirrored. Chosen from standard ranges of motion (AAOS), widened
-/// where the shipped mocap needs it (the rolls and falls).
+/// Humane joint limits of the left side and the spine, radians per parent-frame axis (X, Y, Z)
+/// as measured by [`JointLimits::angles`]; the right side is mirrored. Standard ranges of
+/// motion (AAOS), widened to hold ≥ 99 % of the shipped library's frames (the rolls and
+/// falls): the waist is wide because the captures' lower back folds into it, and the elbow
+/// flexes about a −Y/+Z mix because CMU's T-pose arms rest palms down.
 const LEFT_AND_SPINE_LIMITS: [JointLimits; BODY_COUNT] = [
     // root: free (6 DOF)
     JointLimits::new([-3.15, -3.15, -3.15], [3.15, 3.15, 3.15]),
-    // waist: bend back 30°, forward 60°, twist ±35°, side ±30°
+    // waist: extension 45°, flexion 70°, twist ±35°, side bend ±57°
+    JointLimits::new([-0.8, -0.6, -1.0], [1.2, 0.6, 1.0]),
+    // back: extension 30°, flexion 57°, twist ±35°, side ±30°
     JointLimits::new([-0.5, -0.6, -0.5], [1.0, 0.6, 0.5]),
-    // back
-    JointLimits::new([-0.5, -0.6, -0.5], [1.0, 0.6, 0.5]),
-    // neck: extension 50°, flexion 60°, rotation ±75°, side ±40°
+    // neck: extension 50°, flexion 63°, rotation ±75°, side ±40°
     JointLimits::new([-0.9, -1.3, -0.7], [1.1, 1.3, 0.7]),
-    // shoulder_l: twist about the arm ±90°, swing forward 150° / back 60°, down 100° / up 90°
-    JointLimits::new([-1.6, -2.6, -1.75], [1.6, 1.0, 1.6]),
-    // elbow_l: twist ±90° (pronation), flexion up to 150°, small carrying-angle play
-    JointLimits::new([-1.6, -2.7, -0.6], [1.6, 0.6, 0.6]),
+    // shoulder_l: twist about the arm ±97°, swing forward 150° / back 97°, down 103° / up 92°
+    JointLimits::new([-1.7, -2.6, -1.8], [1.7, 1.7, 1.6]),
+    // elbow_l: twist ±92° (pronation), flexion up to 155° (−Y, +Z), little hyperextension
+    JointLimits::new([-1.6, -2.7, -0.3], [1.6, 0.3, 1.6]),
     // shoulder_r: mirrored
     JointLimits::new([0.0; 3], [0.0; 3]),
     // elbow_r: mirrored
     JointLimits::new([0.0; 3], [0.0; 3]),
-    // hip_l: flexion 130° / extension 30°, twist ±45°, adduction 30° / abduction 60°
-    JointLimits::new([-2.3, -0.8, -0.5], [0.6, 0.8, 1.1]),
+    // hip_l: flexion 150° / extension 34°, twist −52°/+77°, adduction 40° / abduction 63°
+    JointLimits::new([-2.6, -0.9, -0.7], [0.6, 1.35, 1.1]),
     // knee_l: flexion up to 155°, little twist and varus/valgus
     JointLimits::new([-0.1, -0.5, -0.3], [2.7, 0.5, 0.3]),
-    // ankle_l: dorsiflexion 30°, plantarflexion 55°, inversion/eversion ±35°
-    JointLimits::new([-0.6, -0.6, -0.6], [1.0, 0.6, 0.6]),
+    // ankle_l: dorsiflexion 46°, plantarflexion 60°, twist ±52°, inversion/eversion ±23°
+    JointLimits::new([-0.8, -0.9, -0.4], [1.05, 0.9, 0.4]),
     // hip_r, knee_r, ankle_r: mirrored
     JointLimits::new([0.0; 3], [0.0; 3]),
     JointLimits::new([0.0; 3], [0.0; 3]),
@@ -387,6 +403,33 @@ pub struct RestSkeleton {
 }
 
 impl RestSkeleton {
+    /// Straightens the legs, keeping every segment's length: knee and ankle straight below
+    /// the hip (−Y), each toe tip straight ahead of its ankle (+Z) at its height. Captures'
+    /// rest stances splay the legs (CMU: ≈ 20°); a straight stance makes knee flexion a pure
+    /// +X rotation and the standing height the real one.
+    pub fn with_straight_legs(&self) -> RestSkeleton {
+        let mut out = self.clone();
+        for [thigh, shin, foot] in [
+            [Body::ThighL, Body::ShinL, Body::FootL],
+            [Body::ThighR, Body::ShinR, Body::FootR],
+        ] {
+            let (hip, knee, ankle) = (
+                self.joints[thigh.index()],
+                self.joints[shin.index()],
+                self.joints[foot.index()],
+            );
+            let toe = self.tips[foot.index()] - ankle;
+            let new_knee = hip - Vec3::Y * hip.distance(knee);
+            let new_ankle = new_knee - Vec3::Y * knee.distance(ankle);
+            out.joints[shin.index()] = new_knee;
+            out.tips[thigh.index()] = new_knee;
+            out.joints[foot.index()] = new_ankle;
+            out.tips[shin.index()] = new_ankle;
+            out.tips[foot.index()] = new_ankle + Vec3::new(0.0, toe.y, toe.x.hypot(toe.z));
+        }
+        out
+    }
+
     /// Makes the skeleton exactly left↔right symmetric about x = 0: pairs are averaged with
     /// their mirror images, central joints move onto the sagittal plane. Mirroring a clip is
     /// then exact in body space, not only in joint space.
@@ -422,10 +465,15 @@ pub struct CharacterParams {
     /// Half width (lateral, metres at the reference height) of the stomach and chest capsules'
     /// core segment.
     pub trunk_half_width: f32,
+    /// How far the pelvis, stomach and chest capsules sit in front of the spine (+Z), metres at
+    /// the reference height: the spine runs near the back, not through the trunk's middle.
+    pub trunk_forward: f32,
     /// How far the foot box reaches behind the ankle (the heel), metres at the reference height.
     pub heel_length: f32,
     /// How far the foot box reaches above the ankle joint, metres at the reference height.
     pub foot_top: f32,
+    /// Joint limits per body (the pelvis' entry is unused).
+    pub limits: [JointLimits; BODY_COUNT],
 }
 
 /// Height the shape radii of [`CharacterParams`] are given for, metres.
@@ -447,8 +495,10 @@ impl Default for CharacterParams {
             density: DEFAULT_DENSITY,
             radii: DEFAULT_RADII,
             trunk_half_width: 0.06,
+            trunk_forward: 0.05,
             heel_length: 0.06,
             foot_top: 0.02,
+            limits: joint_limits(),
         }
     }
 }
@@ -505,13 +555,13 @@ impl Character {
                     let y = (hip.y + waist.y) * 0.5;
                     let half = (hip.x.abs() - r * 0.5).max(0.0);
                     Shape::Capsule {
-                        a: Vec3::new(-half, y, hip.z * 0.5),
-                        b: Vec3::new(half, y, hip.z * 0.5),
+                        a: Vec3::new(-half, y, hip.z * 0.5 + params.trunk_forward * k),
+                        b: Vec3::new(half, y, hip.z * 0.5 + params.trunk_forward * k),
                         radius: r,
                     }
                 }
                 Body::Stomach | Body::Chest => {
-                    let c = tip * 0.5;
+                    let c = tip * 0.5 + Vec3::Z * (params.trunk_forward * k);
                     let half = params.trunk_half_width * k;
                     Shape::Capsule {
                         a: c - Vec3::X * half,
@@ -566,7 +616,7 @@ impl Character {
             tips,
             shapes,
             mass_properties: shapes.map(|s| s.mass_properties(params.density)),
-            limits: joint_limits(),
+            limits: params.limits,
             height: 0.0,
             leg_length: 0.0,
         };

@@ -257,7 +257,7 @@ impl Library {
             });
         }
         let character = Character::from_rest_skeleton(
-            &scaled_to_height(&rest, spec.height_m),
+            &scaled_to_height(&rest.with_straight_legs(), spec.height_m),
             &CharacterParams::default(),
         );
 

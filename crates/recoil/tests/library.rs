@@ -66,13 +66,17 @@ fn clips_stand_on_the_ground_and_move_like_their_strategy() {
         let first = &e.clip.poses()[0];
         let last = e.clip.poses().last().unwrap();
         let height = |p: &recoil::Pose| forward_kinematics(c, p)[Body::Head.index()].position.y;
+        let ground = recoil::motion::retarget::ground_height(&e.clip, c);
+        assert!(ground.abs() < 1e-5, "{} grounded", e.name);
+        // Stance feet bob through a capture by a few cm; hands slapping the floor in the falls
+        // and the roll dip to −13 cm (measured): a bound, not a goal.
         let lowest = e
             .clip
             .poses()
             .iter()
             .map(|p| c.lowest_point(p))
             .fold(f32::INFINITY, f32::min);
-        assert!(lowest.abs() < 1e-4, "{} grounded", e.name);
+        assert!(lowest > -0.15, "{} sinks {lowest} m", e.name);
         let heading =
             recoil::motion::HeadingFrame::from_root(first.root_position, first.rotations[0]);
         let travel = heading.to_local_vector(e.clip.root_travel());
@@ -138,4 +142,63 @@ fn broken_library_folders_are_clear_errors() {
         LibraryError::NoEntries
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn library_motion_stays_within_the_joint_limits() {
+    let lib = Library::embedded().unwrap();
+    let c = &lib.character;
+    let clips: Vec<&recoil::Clip> = lib
+        .entries
+        .iter()
+        .map(|e| &e.clip)
+        .chain(lib.base_motions.iter().map(|m| &m.clip))
+        .collect();
+    for b in Body::ALL.iter().skip(1) {
+        let (mut inside, mut total) = (0usize, 0usize);
+        for clip in &clips {
+            for p in clip.poses() {
+                total += 1;
+                inside += usize::from(c.limits[b.index()].contains(p.rotations[b.index()]));
+            }
+        }
+        assert!(
+            inside as f32 >= 0.99 * total as f32,
+            "{}: {inside}/{total} frames within limits",
+            b.joint_name()
+        );
+    }
+}
+
+#[test]
+fn feet_on_the_ground_are_flat_not_rolled() {
+    let lib = Library::embedded().unwrap();
+    let c = &lib.character;
+    // A walk stands on flat feet (the rest-correction bug this guards against rolled every
+    // stance by 20°); a boxing guard rocks onto the balls and edges of the feet (up to 30°).
+    for (kind, max_roll) in [(BaseKind::Walk, 18.0f32), (BaseKind::Idle, 35.0)] {
+        let m = lib.base(kind).unwrap();
+        let (mut contacts, mut worst) = (0, 0.0f32);
+        for p in m.clip.poses() {
+            let t = forward_kinematics(c, p);
+            for foot in [Body::FootL, Body::FootR] {
+                let ft = t[foot.index()];
+                if c.shapes[foot.index()].lowest_point(ft.position, ft.rotation) < 0.03 {
+                    contacts += 1;
+                    // How far the foot's left-right axis tips out of level.
+                    worst = worst.max((ft.rotation * glam::Vec3::X).y.asin().to_degrees().abs());
+                }
+            }
+        }
+        assert!(
+            worst < max_roll,
+            "{}: a foot on the ground rolled {worst:.1}°",
+            m.name
+        );
+        assert!(
+            contacts > m.clip.frame_count() / 2,
+            "{}: feet touch the ground",
+            m.name
+        );
+    }
 }

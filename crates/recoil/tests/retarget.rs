@@ -3,7 +3,9 @@
 use glam::{EulerRot, Quat, Vec3};
 use recoil::library::embedded_file;
 use recoil::motion::bvh::{Bvh, Channel};
-use recoil::motion::retarget::{JointMap, RetargetError, RetargetOptions, import, retarget};
+use recoil::motion::retarget::{
+    JointMap, RetargetError, RetargetOptions, ground_height, import, retarget,
+};
 use recoil::motion::{Clip, forward_kinematics};
 use recoil::{Body, Library};
 use std::sync::OnceLock;
@@ -114,12 +116,7 @@ fn every_shipped_file_imports() {
         let clip = import(&bvh, map.as_ref(), c, &RetargetOptions::default(), path).unwrap();
         assert_eq!(clip.frame_count(), bvh.frame_count());
         assert_eq!(clip.fps(), 30.0, "{path}");
-        let lowest = clip
-            .poses()
-            .iter()
-            .map(|p| c.lowest_point(p))
-            .fold(f32::INFINITY, f32::min);
-        assert!(lowest.abs() < 1e-4, "{path}: grounded, lowest {lowest}");
+        assert!(ground_height(&clip, c).abs() < 1e-5, "{path}: grounded");
     }
 }
 

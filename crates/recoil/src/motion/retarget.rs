@@ -9,14 +9,15 @@
 //!   +X- or +Z-forward sources both land facing +Z.
 //! - Each mapped joint gets a constant rest correction, the rotation taking the character's rest
 //!   segment direction onto the source's, so that bone directions in the world match (an
-//!   arms-down rest pose drives a T-pose character correctly). Feet are corrected in yaw only:
-//!   rest soles are flat whatever height a skeleton's toe end site has.
+//!   arms-down rest pose drives a T-pose character correctly). Feet keep the source's rest
+//!   relation to the shin instead (soles are flat in every rest stance; see
+//!   `rest_corrections`).
 //! - Units: metres per source unit from the `--scale` option, else the map's `scale`, else
 //!   inferred from the rest skeleton's height (already metres if it is within
 //!   [`METRES_HEIGHT_RANGE`], otherwise scaled to a [`DEFAULT_SUBJECT_HEIGHT_M`] subject).
 //! - Root translation scales by the leg-length ratio (root above hip + thigh + shin + ankle above
-//!   sole, character over source: [`crate::Character::leg_length`]), and the feet are put on the ground: the clip is shifted so
-//!   that its lowest body point over all frames touches y = 0.
+//!   sole, character over source: [`crate::Character::leg_length`]), and the feet are put on
+//!   the ground ([`ground`]).
 
 use crate::character::{BODY_COUNT, Body, Character, RestSkeleton};
 use crate::motion::bvh::Bvh;
@@ -315,28 +316,7 @@ pub fn retarget(
     let rig = Rig::new(bvh, map, options.scale)?;
     let f = rig.to_character;
     let f_inv = f.inverse();
-    let corrections: [Quat; BODY_COUNT] = std::array::from_fn(|i| {
-        let b = Body::ALL[i];
-        let (Some(j), Some(tip)) = (rig.source[i], rig.source_tip(bvh, b)) else {
-            return Quat::IDENTITY;
-        };
-        let mut d_source = f * (tip - rig.rest[j]);
-        let mut d_character = character.tips[i];
-        if matches!(b, Body::FootL | Body::FootR) {
-            // Rest soles are flat in every capture; where the toe end site sits (top or bottom
-            // of the toe) says nothing about pitch, so only the foot's yaw is corrected.
-            d_source.y = 0.0;
-            d_character.y = 0.0;
-        }
-        if b == Body::Pelvis
-            || d_source.length_squared() < 1e-12
-            || d_character.length_squared() < 1e-12
-        {
-            Quat::IDENTITY
-        } else {
-            Quat::from_rotation_arc(d_character.normalize(), d_source.normalize())
-        }
-    });
+    let corrections = rest_corrections(&rig, bvh, character);
     let source_legs = rig.leg_length(bvh);
     let ratio = if source_legs > 1e-6 {
         character.leg_length / source_legs
@@ -371,13 +351,70 @@ pub fn retarget(
     Ok(clip)
 }
 
-/// Shifts `clip` vertically so its lowest body point over all frames is at y = 0.
-pub fn ground(clip: Clip, character: &Character) -> Clip {
-    let lowest = clip
+/// The rest correction of each body: the rotation taking the character's rest segment
+/// direction onto the source's (in character axes), so world bone directions match.
+///
+/// Feet are the exception: a sole is flat in every rest stance, and where the toe end site
+/// sits (top or bottom of the toe) says nothing about pitch. A foot inherits its shin's
+/// correction (so a splayed source leg's flat foot stays flat on the straight character leg)
+/// and then turns about the vertical to point its toes where the source's point.
+fn rest_corrections(rig: &Rig, bvh: &Bvh, character: &Character) -> [Quat; BODY_COUNT] {
+    let f = rig.to_character;
+    let mut corrections = [Quat::IDENTITY; BODY_COUNT];
+    for b in Body::ALL {
+        let i = b.index();
+        let (Some(j), Some(tip)) = (rig.source[i], rig.source_tip(bvh, b)) else {
+            continue;
+        };
+        let d_source = f * (tip - rig.rest[j]);
+        let d_character = character.tips[i];
+        corrections[i] = match b {
+            Body::Pelvis => Quat::IDENTITY,
+            Body::FootL | Body::FootR => {
+                let inherited = b
+                    .parent()
+                    .map_or(Quat::IDENTITY, |p| corrections[p.index()]);
+                let flat = |v: Vec3| Vec3::new(v.x, 0.0, v.z).normalize_or_zero();
+                let (from, to) = (flat(inherited * d_character), flat(d_source));
+                let turn = if from == Vec3::ZERO || to == Vec3::ZERO {
+                    Quat::IDENTITY
+                } else {
+                    Quat::from_rotation_arc(from, to)
+                };
+                turn * inherited
+            }
+            _ => match (d_character.try_normalize(), d_source.try_normalize()) {
+                (Some(from), Some(to)) => Quat::from_rotation_arc(from, to),
+                _ => Quat::IDENTITY,
+            },
+        };
+    }
+    corrections
+}
+
+/// Which quantile of the per-frame lowest body point [`ground`] puts on y = 0. Not the minimum:
+/// captured feet bob by a few centimetres through a stance (marker noise, a foot rest
+/// orientation that is not quite flat), and grounding the single lowest frame leaves the
+/// rest of the stance floating; a low quantile keeps stances on the ground and lets the
+/// lowest dips sink by a centimetre or two.
+pub const GROUND_QUANTILE: f32 = 0.1;
+
+/// The [`GROUND_QUANTILE`] of `clip`'s per-frame lowest body point (metres): where its
+/// ground is. 0 for a grounded clip.
+pub fn ground_height(clip: &Clip, character: &Character) -> f32 {
+    let mut lows: Vec<f32> = clip
         .poses()
         .iter()
         .map(|p| character.lowest_point(p))
-        .fold(f32::INFINITY, f32::min);
+        .collect();
+    lows.sort_by(f32::total_cmp);
+    lows[((lows.len() - 1) as f32 * GROUND_QUANTILE).round() as usize]
+}
+
+/// Shifts `clip` vertically so that the [`GROUND_QUANTILE`] of its per-frame lowest body
+/// point is at y = 0 (the soles of a stance on the ground).
+pub fn ground(clip: Clip, character: &Character) -> Clip {
+    let lowest = ground_height(&clip, character);
     let poses = clip
         .poses()
         .iter()
