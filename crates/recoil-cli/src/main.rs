@@ -54,7 +54,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Write a library clip as BVH on the character skeleton.
+    /// Write a library clip as BVH on the character skeleton (or, for an OUT ending in .json,
+    /// as JSON: per frame the pose and every body's world transform).
     Export {
         /// Entry, base motion or opponent motion name.
         #[arg(long)]
@@ -62,7 +63,7 @@ enum Command {
         /// The left↔right mirror image.
         #[arg(long)]
         mirror: bool,
-        #[arg(long, value_name = "OUT.bvh")]
+        #[arg(long, value_name = "OUT.bvh|OUT.json")]
         out: PathBuf,
         /// Machine-readable output.
         #[arg(long)]
@@ -148,7 +149,15 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             let clip = library.clip(&clip, mirror)?;
-            write_file(&out, write_clip(&clip, &library.character).as_bytes())?;
+            let is_json = out
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+            let text = if is_json {
+                serde_json::to_string(&recoil::motion::json::clip_json(&clip, &library.character))?
+            } else {
+                write_clip(&clip, &library.character)
+            };
+            write_file(&out, text.as_bytes())?;
             report(
                 json,
                 json!({"output": out.display().to_string(), "mirrored": mirror, "clip": clip_json(&clip)}),

@@ -132,6 +132,30 @@ fn export_import_render_round_trip() {
     let a = std::fs::read_to_string(&exported).unwrap();
     let b = std::fs::read_to_string(&again).unwrap();
     assert_eq!(a.lines().count(), b.lines().count());
+    // The JSON form carries every body's world transform, consistent with the pose.
+    let frames_json = dir.join("step.json");
+    assert!(
+        recoil(&[
+            "export",
+            "--clip",
+            "step_forward",
+            "--out",
+            frames_json.to_str().unwrap()
+        ])
+        .status
+        .success()
+    );
+    let form: Value =
+        serde_json::from_str(&std::fs::read_to_string(&frames_json).unwrap()).unwrap();
+    assert_eq!(form["bodies"].as_array().unwrap().len(), 14);
+    assert_eq!(
+        form["frames"].as_array().unwrap().len() as u64,
+        v["clip"]["frames"].as_u64().unwrap()
+    );
+    assert_eq!(
+        form["frames"][0]["body_positions"][0],
+        form["frames"][0]["root_position"]
+    );
     let png = dir.join("walk.png");
     let r = json_of(&recoil(&[
         "render",

@@ -296,13 +296,13 @@ fn draw_character(pixmap: &mut Pixmap, camera: &Camera, character: &Character, p
     let transforms = forward_kinematics(character, pose);
     // Shadow on the ground under the centre of the pelvis.
     let (sx, sy) = camera.project(Vec3::new(pose.root_position.x, 0.0, pose.root_position.z));
-    if let Some(path) = PathBuilder::from_oval(
-        tiny_skia::Rect::from_xywh(sx - 30.0, sy - 6.0, 60.0, 12.0)
-            .unwrap_or(tiny_skia::Rect::from_xywh(0.0, 0.0, 1.0, 1.0).expect("unit rect")),
-    ) {
+    if let Some(rect) = tiny_skia::Rect::from_xywh(sx - 30.0, sy - 6.0, 60.0, 12.0)
+        && let Some(path) = PathBuilder::from_oval(rect)
+    {
+        let shadow = paint(Color::from_rgba8(0, 0, 0, 40));
         pixmap.fill_path(
             &path,
-            &paint(Color::from_rgba8(0, 0, 0, 40)),
+            &shadow,
             FillRule::Winding,
             Transform::identity(),
             None,

@@ -643,46 +643,33 @@ fn parse_values(
     declared: usize,
     frames_line: usize,
 ) -> Result<Vec<f32>, BvhError> {
+    // A finished line must hold exactly one frame.
+    let check_line = |p: &Parser<'_>, line: usize, count: usize| match line {
+        0 => Ok(()),
+        _ if count == channels => Ok(()),
+        _ => Err(p.err(
+            line,
+            BvhErrorKind::WrongValueCount {
+                found: count,
+                expected: channels,
+            },
+        )),
+    };
     let mut values = Vec::new();
     let mut line_start = 0usize;
     let mut current_line = 0usize;
     while let Some((t, line)) = p.lexer.next() {
         if line != current_line {
-            if current_line != 0 && values.len() - line_start != channels {
-                return Err(p.err(
-                    current_line,
-                    BvhErrorKind::WrongValueCount {
-                        found: values.len() - line_start,
-                        expected: channels,
-                    },
-                ));
-            }
+            check_line(p, current_line, values.len() - line_start)?;
             if values.len() / channels >= declared {
                 return Err(p.err(line, BvhErrorKind::TooManyFrames { declared }));
             }
             current_line = line;
             line_start = values.len();
         }
-        if values.len() - line_start >= channels {
-            return Err(p.err(
-                line,
-                BvhErrorKind::WrongValueCount {
-                    found: values.len() - line_start + 1,
-                    expected: channels,
-                },
-            ));
-        }
         values.push(parse_value(t).map_err(|kind| p.err(line, kind))?);
     }
-    if current_line != 0 && values.len() - line_start != channels {
-        return Err(p.err(
-            current_line,
-            BvhErrorKind::WrongValueCount {
-                found: values.len() - line_start,
-                expected: channels,
-            },
-        ));
-    }
+    check_line(p, current_line, values.len() - line_start)?;
     let found = values.len() / channels;
     if found != declared {
         return Err(p.err(

@@ -5,6 +5,7 @@ pub mod bvh;
 pub mod clip;
 pub mod fk;
 pub mod heading;
+pub mod json;
 pub mod mirror;
 pub mod pose;
 pub mod retarget;
