@@ -1,11 +1,12 @@
-//! Fuzzes the BVH reader and everything a parsed file flows into: retargeting onto the
-//! default character (through the CMU map and, for files on the character's own skeleton,
-//! direct decoding), then export and re-import. None of it may panic or hang.
+//! Fuzzes the BVH reader and everything a parsed file flows into: import onto the default
+//! character (CMU map, or direct decoding of files on the character's own skeleton), a
+//! retarget through a map made from the file's own joints (so axis, unit and rest-correction
+//! inference run on arbitrary skeletons), then export and re-import. None of it may panic.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
 use recoil::motion::bvh::{Bvh, write_clip};
-use recoil::motion::retarget::{RetargetOptions, import};
+use recoil::motion::retarget::{JointMap, RetargetOptions, import, retarget};
 use std::sync::OnceLock;
 
 fn character() -> &'static recoil::Character {
@@ -16,9 +17,20 @@ fn character() -> &'static recoil::Character {
 fuzz_target!(|data: &[u8]| {
     let Ok(bvh) = Bvh::parse(data, "fuzz.bvh") else { return };
     let character = character();
-    if let Ok(clip) = import(&bvh, None, character, &RetargetOptions::default(), "fuzz") {
+    let options = RetargetOptions::default();
+    if let Ok(clip) = import(&bvh, None, character, &options, "fuzz") {
         let text = write_clip(&clip, character);
         let again = Bvh::parse(text.as_bytes(), "roundtrip.bvh").expect("exported BVH parses");
-        import(&again, None, character, &RetargetOptions::default(), "fuzz").expect("exported BVH imports");
+        import(&again, None, character, &options, "fuzz").expect("exported BVH imports");
+    }
+    // Character joints mapped onto the file's joints in order.
+    let joints = recoil::character::joint_names()
+        .iter()
+        .zip(bvh.joint_names())
+        .map(|(c, s)| (c.to_string(), s.to_string()))
+        .collect();
+    let map = JointMap { scale: None, joints };
+    if let Ok(clip) = retarget(&bvh, &map, character, &options, "fuzz") {
+        assert!(clip.poses().iter().all(|p| p.is_finite()), "retarget produced non-finite poses");
     }
 });

@@ -649,6 +649,18 @@ impl Character {
         crate::motion::Pose::identity(self.joint_offsets[0])
     }
 
+    /// Lowest point of the two feet's shapes (world y, metres) in `pose`.
+    pub fn lowest_foot_point(&self, pose: &crate::motion::Pose) -> f32 {
+        let transforms = crate::motion::forward_kinematics(self, pose);
+        [Body::FootL, Body::FootR]
+            .iter()
+            .map(|f| {
+                let t = transforms[f.index()];
+                self.shapes[f.index()].lowest_point(t.position, t.rotation)
+            })
+            .fold(f32::INFINITY, f32::min)
+    }
+
     /// Lowest point of all shapes (world y, metres) in `pose`.
     pub fn lowest_point(&self, pose: &crate::motion::Pose) -> f32 {
         let transforms = crate::motion::forward_kinematics(self, pose);

@@ -68,15 +68,16 @@ fn clips_stand_on_the_ground_and_move_like_their_strategy() {
         let height = |p: &recoil::Pose| forward_kinematics(c, p)[Body::Head.index()].position.y;
         let ground = recoil::motion::retarget::ground_height(&e.clip, c);
         assert!(ground.abs() < 1e-5, "{} grounded", e.name);
-        // Stance feet bob through a capture by a few cm; hands slapping the floor in the falls
-        // and the roll dip to −13 cm (measured): a bound, not a goal.
+        // Grounding is by the feet. Lying phases sit 2–6 cm into the floor (rigid capsules are
+        // thicker than the captured bodies' joints suggest); the landing of a fall and the roll
+        // over the back dip to −19 cm for a few frames (measured): a bound, not a goal.
         let lowest = e
             .clip
             .poses()
             .iter()
             .map(|p| c.lowest_point(p))
             .fold(f32::INFINITY, f32::min);
-        assert!(lowest > -0.15, "{} sinks {lowest} m", e.name);
+        assert!(lowest > -0.2, "{} sinks {lowest} m", e.name);
         let heading =
             recoil::motion::HeadingFrame::from_root(first.root_position, first.rotations[0]);
         let travel = heading.to_local_vector(e.clip.root_travel());

@@ -111,7 +111,7 @@ impl JointMap {
 pub struct RetargetOptions {
     /// Metres per source unit; overrides the map's `scale`.
     pub scale: Option<f32>,
-    /// Shift the clip so its lowest body point touches the ground.
+    /// Shift the clip so its feet stand on the ground ([`ground`]).
     pub ground: bool,
 }
 
@@ -392,27 +392,28 @@ fn rest_corrections(rig: &Rig, bvh: &Bvh, character: &Character) -> [Quat; BODY_
     corrections
 }
 
-/// Which quantile of the per-frame lowest body point [`ground`] puts on y = 0. Not the minimum:
-/// captured feet bob by a few centimetres through a stance (marker noise, a foot rest
-/// orientation that is not quite flat), and grounding the single lowest frame leaves the
+/// Which quantile of the per-frame lowest foot point [`ground`] puts on y = 0. Not the
+/// minimum: captured feet bob by a few centimetres through a stance (marker noise, foot rest
+/// orientations that are not quite flat), and grounding the single lowest frame leaves the
 /// rest of the stance floating; a low quantile keeps stances on the ground and lets the
 /// lowest dips sink by a centimetre or two.
 pub const GROUND_QUANTILE: f32 = 0.1;
 
-/// The [`GROUND_QUANTILE`] of `clip`'s per-frame lowest body point (metres): where its
-/// ground is. 0 for a grounded clip.
+/// Where `clip`'s feet say the ground is (metres): the [`GROUND_QUANTILE`] over frames of the
+/// lower foot's lowest point. Feet, not the whole body: a fall or a roll spends most of its
+/// frames lying down, where the captured body and the character's shapes differ in thickness;
+/// its standing frames fix the floor. 0 for a grounded clip.
 pub fn ground_height(clip: &Clip, character: &Character) -> f32 {
     let mut lows: Vec<f32> = clip
         .poses()
         .iter()
-        .map(|p| character.lowest_point(p))
+        .map(|p| character.lowest_foot_point(p))
         .collect();
     lows.sort_by(f32::total_cmp);
     lows[((lows.len() - 1) as f32 * GROUND_QUANTILE).round() as usize]
 }
 
-/// Shifts `clip` vertically so that the [`GROUND_QUANTILE`] of its per-frame lowest body
-/// point is at y = 0 (the soles of a stance on the ground).
+/// Shifts `clip` vertically so that its feet stand on y = 0 ([`ground_height`]).
 pub fn ground(clip: Clip, character: &Character) -> Clip {
     let lowest = ground_height(&clip, character);
     let poses = clip
