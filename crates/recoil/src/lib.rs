@@ -5,6 +5,22 @@
 //! clips, forward kinematics, mirroring, BVH import/export and retargeting), the shipped reaction
 //! [library] and [render]ed filmstrips.
 //!
+//! ## Example
+//! ```
+//! use recoil::{Body, Library};
+//! use recoil::motion::forward_kinematics;
+//!
+//! let library = Library::embedded()?;
+//! let walk = library.clip("walk", false)?;
+//! // The pose 0.5 s into the walk, and where the head is (metres, Y up).
+//! let pose = walk.sample(0.5);
+//! let bodies = forward_kinematics(&library.character, &pose);
+//! assert!(bodies[Body::Head.index()].position.y > 1.3);
+//! // Every reaction exists in both mirrors.
+//! assert!(library.entry("step_forward", true).is_some());
+//! # Ok::<(), recoil::Error>(())
+//! ```
+//!
 //! ## Conventions
 //! Every module follows these and links here instead of restating them.
 //! - **Units**: metres, seconds, kilograms, radians (BVH files store degrees; only the BVH

@@ -343,6 +343,15 @@ impl Bvh {
     }
 
     /// Parses BVH text; `file` names the source in errors.
+    ///
+    /// ```
+    /// use recoil::motion::bvh::{Bvh, BvhErrorKind};
+    ///
+    /// let text = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 2\nFrame Time: 0.5\n0 1 0\n";
+    /// let err = Bvh::parse(text.as_bytes(), "short.bvh").unwrap_err();
+    /// assert_eq!(err.kind, BvhErrorKind::FrameCountMismatch { declared: 2, found: 1 });
+    /// assert_eq!(err.to_string(), "short.bvh:8: Frames: says 2, the data holds 1 frames");
+    /// ```
     pub fn parse(bytes: &[u8], file: &str) -> Result<Bvh, BvhError> {
         let err = |line, kind| BvhError {
             file: file.to_string(),
