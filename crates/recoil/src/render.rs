@@ -31,8 +31,8 @@ pub struct FilmstripOptions {
     pub panel_height: u32,
     /// Scale, pixels per metre.
     pub pixels_per_metre: f32,
-    /// Camera azimuth about +Y, radians (0 = looking at a +Z-facing character from the front,
-    /// positive moves the camera toward +X, the character's left).
+    /// Camera azimuth about +Y relative to the character's heading in the first panel, radians
+    /// (0 = from the front, positive moves the camera toward the character's left).
     pub azimuth: f32,
     /// Camera elevation above the ground plane, radians.
     pub elevation: f32,
@@ -149,7 +149,11 @@ pub fn render_panels(
     let font = FontRef::try_from_slice(dejavu::sans::regular())
         .map_err(|e| RenderError::Encode(e.to_string()))?;
 
-    let (sa, ca) = options.azimuth.sin_cos();
+    // The camera turns with the character's heading in the first panel: a 3/4 front view of
+    // the character whichever way the capture faces, fixed over the strip so travel shows.
+    let first = &panels[0].pose;
+    let heading = crate::motion::heading::heading_yaw(first.rotations[0]);
+    let (sa, ca) = (heading + options.azimuth).sin_cos();
     let (se, ce) = options.elevation.sin_cos();
     let toward_viewer = Vec3::new(sa * ce, se, ca * ce);
     let right = Vec3::Y.cross(toward_viewer).normalize();
