@@ -181,11 +181,6 @@ impl Body {
     }
 }
 
-/// All body names in interface order.
-pub fn body_names() -> [&'static str; BODY_COUNT] {
-    BODY_NAMES
-}
-
 /// All joint names in interface order (`root` first).
 pub fn joint_names() -> [&'static str; BODY_COUNT] {
     JOINT_NAMES

@@ -228,6 +228,9 @@ fn heading_frame_round_trips_and_reads_yaw() {
         // The forward axis of the pelvis lies along local +Z (up to pitch).
         let fwd = h.to_local_vector(q * Vec3::Z);
         assert!(fwd.x.abs() < 1e-5 && fwd.z > 0.0);
+        // In the heading frame the root rotation has no yaw left: only the pitch.
+        let local = h.to_local_rotation(q);
+        assert!(rotation_angle_between(local, Quat::from_rotation_x(0.3)) < 1e-5);
     }
 }
 
