@@ -3,10 +3,12 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use recoil::library::{Library, Motion};
+use recoil::library::{BaseKind, Library, Motion};
 use recoil::motion::bvh::{Bvh, write_clip};
 use recoil::motion::retarget::{JointMap, RetargetOptions, import};
 use recoil::motion::{Clip, HeadingFrame};
+use recoil::physics::Ball;
+use recoil::physics::simulate::{Scenario, SimulationConfig, simulate, stress};
 use recoil::render::{FilmstripOptions, filmstrip_png};
 use recoil::{Body, Character};
 use serde_json::{Value, json};
@@ -92,6 +94,58 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Throw a ball at the character and simulate its ragdoll response (pass 1).
+    Simulate {
+        /// Base motion: walk or idle.
+        #[arg(long, default_value = "walk")]
+        base: BaseArg,
+        /// The ball: mass=KG,radius=M,speed=M/S,azimuth=DEG,height=M,target=BODY[,distance=M]
+        /// (keys left out keep the defaults 5 kg, 0.11 m, 8 m/s, 30°, 1.3 m, chest, 4 m).
+        #[arg(long, default_value = "")]
+        ball: String,
+        /// Seconds into the base motion at launch (default: drawn from --seed).
+        #[arg(long)]
+        phase: Option<f32>,
+        /// Seconds simulated after contact.
+        #[arg(long, default_value_t = recoil::physics::simulate::DEFAULT_SECONDS_AFTER_CONTACT)]
+        seconds: f32,
+        /// Seed for what is drawn at random (the launch phase).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Folder for track.bvh and filmstrip.png.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Simulate many random impacts and count failures (NaN, explosions, sunk bodies, misses).
+    Stress {
+        /// Number of random impacts.
+        #[arg(long, default_value_t = 1000)]
+        impacts: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// A base motion on the command line.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum BaseArg {
+    Walk,
+    Idle,
+}
+
+impl From<BaseArg> for BaseKind {
+    fn from(b: BaseArg) -> BaseKind {
+        match b {
+            BaseArg::Walk => BaseKind::Walk,
+            BaseArg::Idle => BaseKind::Idle,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -171,6 +225,29 @@ fn run(cli: Cli) -> Result<()> {
                 },
             )
         }
+        Command::Simulate {
+            base,
+            ball,
+            phase,
+            seconds,
+            seed,
+            out,
+            json,
+        } => cmd_simulate(
+            &library,
+            base.into(),
+            &ball,
+            phase,
+            seconds,
+            seed,
+            &out,
+            json,
+        ),
+        Command::Stress {
+            impacts,
+            seed,
+            json,
+        } => cmd_stress(&library, impacts, seed, json),
         Command::Render {
             clip,
             bvh,
@@ -206,6 +283,111 @@ fn run(cli: Cli) -> Result<()> {
             )
         }
     }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn cmd_simulate(
+    library: &Library,
+    base: BaseKind,
+    ball: &str,
+    phase: Option<f32>,
+    seconds: f32,
+    seed: u64,
+    out: &Path,
+    json: bool,
+) -> Result<()> {
+    let ball = Ball::parse(ball, Ball::default())?;
+    let phase =
+        phase.unwrap_or_else(|| recoil::physics::simulate::random_phase(library, base, seed));
+    let scenario = Scenario { base, phase, ball };
+    let config = SimulationConfig {
+        seconds,
+        ..SimulationConfig::default()
+    };
+    let sim = simulate(library, &scenario, &config)?;
+    let clip = sim.clip("simulation")?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    write_file(
+        &out.join("track.bvh"),
+        write_clip(&clip, &library.character).as_bytes(),
+    )?;
+    let title = match sim.impact {
+        Some(i) => format!(
+            "{:.0} kg ball at {:.1} m/s hits the {} ({:.0} N·s)",
+            ball.mass,
+            ball.speed,
+            i.body.name(),
+            i.impulse_ns
+        ),
+        None => format!("{:.0} kg ball at {:.1} m/s misses", ball.mass, ball.speed),
+    };
+    let options = FilmstripOptions {
+        title: Some(title.clone()),
+        ..FilmstripOptions::default()
+    };
+    write_file(
+        &out.join("filmstrip.png"),
+        &filmstrip_png(&library.character, &clip, 8, &options)?,
+    )?;
+    let impact = sim
+        .impact
+        .map(|i| json!({"time_s": i.time_s, "body": i.body.name(), "impulse_ns": i.impulse_ns}));
+    let value = json!({
+        "impact": impact,
+        "track_frames": sim.track.frames.len(),
+        "max_body_speed": sim.track.max_body_speed(),
+        "health": sim.health,
+        "scenario": scenario,
+        "output": out.display().to_string(),
+    });
+    report(json, value, || {
+        format!(
+            "{title}; {} frames simulated after contact, fastest body {:.1} m/s; wrote {}/track.bvh and filmstrip.png",
+            sim.track.frames.len(),
+            sim.track.max_body_speed(),
+            out.display()
+        )
+    })
+}
+
+fn cmd_stress(library: &Library, impacts: usize, seed: u64, json: bool) -> Result<()> {
+    let bar = indicatif::ProgressBar::new(impacts as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} impacts, {elapsed} elapsed, {eta} left",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    if json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let start = std::time::Instant::now();
+    let r = stress(
+        library,
+        impacts,
+        seed,
+        &SimulationConfig::default(),
+        &|| bar.inc(1),
+    )?;
+    bar.finish_and_clear();
+    let mut value = serde_json::to_value(r)?;
+    value["wall_s"] = json!(start.elapsed().as_secs_f64());
+    report(json, value, || {
+        format!(
+            "{} impacts: {} hits, {} misses, {} NaN, {} explosions, {} sunk; fastest body {:.1} m/s, widest joint gap {:.1} mm, lowest point {:.1} mm; physics {:.2} ms per simulated second; {:.1} s wall",
+            r.impacts,
+            r.hits,
+            r.misses,
+            r.nan,
+            r.explosions,
+            r.sunk,
+            r.max_body_speed,
+            r.max_joint_separation * 1000.0,
+            r.lowest_point * 1000.0,
+            r.physics_ms_per_sim_s,
+            start.elapsed().as_secs_f64()
+        )
+    })
 }
 
 /// Prints `value` as JSON, or the human line.

@@ -40,6 +40,7 @@ pub mod character;
 pub mod error;
 pub mod library;
 pub mod motion;
+pub mod physics;
 pub mod render;
 
 pub use character::{BODY_COUNT, Body, Character};

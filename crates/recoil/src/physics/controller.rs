@@ -1,0 +1,192 @@
+//! Inertia-scaled PD servos on every joint.
+//!
+//! Each joint tracks a target local rotation with a torque per parent-frame axis
+//! τ = I_eff (kp (q_target ⊖ q) − kd ω), where I_eff is the moment of inertia, about that axis
+//! through the joint, of the child's whole subtree in the rest pose — so one pair of gains
+//! behaves alike on a hand and on the trunk. Implemented as rapier's force-based joint motors
+//! (stiffness = kp · I_eff, damping = kd · I_eff): rapier measures a spherical joint's angle
+//! per axis as 2·asin of the relative rotation quaternion's component, so the target angles are
+//! `2·asin(q_target.xyz)` and the three axes together reach exactly `q_target`.
+
+use crate::character::{BODY_COUNT, Body, Character};
+use crate::motion::{Pose, forward_kinematics};
+use crate::physics::ragdoll::World;
+use glam::{Mat3, Vec3};
+use rapier3d::prelude::{JointAxis, MotorModel};
+use serde::Serialize;
+
+/// PD gains of a joint group: `kp` in 1/s², `kd` in 1/s (they multiply I_eff in kg·m²).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Gains {
+    pub kp: f32,
+    pub kd: f32,
+}
+
+impl Gains {
+    /// Critically damped gains of natural frequency `hz`: kp = ω², kd = 2ω.
+    pub fn critical(hz: f32) -> Gains {
+        let w = std::f32::consts::TAU * hz;
+        Gains {
+            kp: w * w,
+            kd: 2.0 * w,
+        }
+    }
+}
+
+/// Gains per joint group and an optional torque limit.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ControllerConfig {
+    /// Waist, back, neck.
+    pub spine: Gains,
+    /// Shoulders, elbows.
+    pub arms: Gains,
+    /// Hips, knees, ankles.
+    pub legs: Gains,
+    /// Largest torque per axis, N·m (`None`: unlimited).
+    pub torque_limit: Option<f32>,
+}
+
+/// Natural frequency of the tracking preset, Hz. Rapier's motors lag roughly as 1/frequency:
+/// with the root pinned, the walk's worst joint error measured 22° at 10 Hz, 10° at 25 Hz,
+/// 9° at 30 Hz, 8° at 40 Hz (at 240 Hz, 2×4 solver iterations; the worst is the feet at
+/// toe-off, where the capture turns the foot 13° a frame).
+pub const TRACKING_HZ: f32 = 40.0;
+/// Natural frequency of the ragdoll-like preset (pass 1 after an impact), Hz: the body keeps its
+/// shape loosely and gives way to the hit.
+pub const RAGDOLL_HZ: f32 = 1.5;
+
+impl ControllerConfig {
+    /// Tracking gains: every group critically damped at [`TRACKING_HZ`].
+    pub fn tracking() -> ControllerConfig {
+        let g = Gains::critical(TRACKING_HZ);
+        ControllerConfig {
+            spine: g,
+            arms: g,
+            legs: g,
+            torque_limit: None,
+        }
+    }
+
+    /// Low "ragdoll-like" gains for the first pass after an impact ([`RAGDOLL_HZ`]).
+    pub fn ragdoll_like() -> ControllerConfig {
+        let g = Gains::critical(RAGDOLL_HZ);
+        ControllerConfig {
+            spine: g,
+            arms: g,
+            legs: g,
+            torque_limit: None,
+        }
+    }
+
+    /// The gains of the joint into `body`.
+    pub fn gains(&self, body: Body) -> Gains {
+        match body {
+            Body::Pelvis | Body::Stomach | Body::Chest | Body::Head => self.spine,
+            Body::UpperArmL | Body::ForearmL | Body::UpperArmR | Body::ForearmR => self.arms,
+            _ => self.legs,
+        }
+    }
+}
+
+/// Moment of inertia (kg·m²) of each body's subtree about each parent-frame axis through the
+/// body's parent joint, in the rest pose.
+pub fn subtree_inertia(character: &Character) -> [Vec3; BODY_COUNT] {
+    let rest = forward_kinematics(character, &character.rest_pose());
+    let in_subtree = |root: Body, b: Body| {
+        let mut x = Some(b);
+        while let Some(y) = x {
+            if y == root {
+                return true;
+            }
+            x = y.parent();
+        }
+        false
+    };
+    std::array::from_fn(|i| {
+        let root = Body::ALL[i];
+        let joint = rest[i].position;
+        let mut out = Vec3::ZERO;
+        for b in Body::ALL.iter().filter(|b| in_subtree(root, **b)) {
+            let m = character.mass_properties[b.index()];
+            let r = rest[b.index()].transform_point(m.center_of_mass) - joint;
+            let rot = Mat3::from_quat(rest[b.index()].rotation);
+            let inertia = rot * m.inertia * rot.transpose();
+            for (axis, e) in [Vec3::X, Vec3::Y, Vec3::Z].into_iter().enumerate() {
+                out[axis] += e.dot(inertia * e) + m.mass * (r.length_squared() - r.dot(e).powi(2));
+            }
+        }
+        out
+    })
+}
+
+/// The PD servos of one ragdoll: motor stiffness and damping per joint axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Controller {
+    stiffness: [Vec3; BODY_COUNT],
+    damping: [Vec3; BODY_COUNT],
+    torque_limit: Option<f32>,
+}
+
+impl Controller {
+    /// Servos for `character` with `config`'s gains.
+    pub fn new(character: &Character, config: &ControllerConfig) -> Controller {
+        let inertia = subtree_inertia(character);
+        Controller {
+            stiffness: std::array::from_fn(|i| inertia[i] * config.gains(Body::ALL[i]).kp),
+            damping: std::array::from_fn(|i| inertia[i] * config.gains(Body::ALL[i]).kd),
+            torque_limit: config.torque_limit,
+        }
+    }
+
+    /// Sets every joint motor of `world`'s ragdoll to track `target`'s local rotations (the
+    /// pelvis' world rotation is not actuated: the root is free). With `velocity`, the target a
+    /// moment `dt` later, the damping term tracks the target's joint rates too (feed-forward:
+    /// τ = I_eff (kp (q_t ⊖ q) + kd (ω_t − ω))) instead of braking every motion.
+    pub fn set_targets(&self, world: &mut World, target: &Pose, velocity: Option<(&Pose, f32)>) {
+        for b in Body::ALL.iter().skip(1) {
+            let i = b.index();
+            let Some(handle) = world.ragdoll.joints[i] else {
+                continue;
+            };
+            let Some(joint) = world.state.impulse_joints.get_mut(handle, true) else {
+                continue;
+            };
+            let angles = motor_angles(target.rotations[i]);
+            // The motor's velocity term is the relative angular velocity along each
+            // parent-frame axis: log(q_next q⁻¹) / dt.
+            let rates = match velocity {
+                Some((next, dt)) if dt > 0.0 => {
+                    let mut dq = next.rotations[i] * target.rotations[i].inverse();
+                    if dq.w < 0.0 {
+                        dq = -dq;
+                    }
+                    dq.to_scaled_axis() / dt
+                }
+                _ => Vec3::ZERO,
+            };
+            for (axis, ja) in [JointAxis::AngX, JointAxis::AngY, JointAxis::AngZ]
+                .into_iter()
+                .enumerate()
+            {
+                joint.data.set_motor_model(ja, MotorModel::ForceBased);
+                joint.data.set_motor(
+                    ja,
+                    angles[axis],
+                    rates[axis],
+                    self.stiffness[i][axis],
+                    self.damping[i][axis],
+                );
+                if let Some(limit) = self.torque_limit {
+                    joint.data.set_motor_max_force(ja, limit);
+                }
+            }
+        }
+    }
+}
+
+/// Per-axis motor angles of a local rotation as rapier measures them: 2·asin of the
+/// (w ≥ 0) quaternion's x, y, z.
+fn motor_angles(q: glam::Quat) -> Vec3 {
+    let q = if q.w < 0.0 { -q } else { q };
+    q.xyz().map(|s| 2.0 * s.clamp(-1.0, 1.0).asin())
+}

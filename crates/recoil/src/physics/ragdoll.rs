@@ -1,0 +1,332 @@
+//! The physics world and the ragdoll in it (rapier3d, impulse joints).
+//!
+//! Each of the character's 14 bodies is a rapier rigid body whose frame is the body frame of
+//! [`crate::motion::forward_kinematics`] (origin at the parent joint, world rotation), carrying
+//! one collider with the character's shape and mass properties. Joints are spherical impulse
+//! joints anchored at the child's origin, limits from the character, contacts between jointed
+//! bodies off. Ragdoll bodies do not collide with each other at all (a common game choice: the
+//! trunk capsules overlap); they collide with the ground, the ball and an opponent.
+
+use crate::character::{BODY_COUNT, Body, Character, Shape};
+use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
+use glam::{Quat, Vec3};
+use rapier3d::prelude::*;
+
+/// Collision group of ragdoll bodies.
+pub const GROUP_RAGDOLL: Group = Group::GROUP_1;
+/// Collision group of the ground.
+pub const GROUP_GROUND: Group = Group::GROUP_2;
+/// Collision group of projectiles and opponents' fists.
+pub const GROUP_STRIKER: Group = Group::GROUP_3;
+
+/// Physics settings. Defaults are named constants below.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct PhysicsConfig {
+    /// Physics steps per second (independent of clip rates).
+    pub rate_hz: f32,
+    /// Gravity, m/s² (world, Y up).
+    pub gravity: Vec3,
+    /// Coulomb friction of the ground (combined with a body's by the mean).
+    pub ground_friction: f32,
+    /// Restitution of the ground.
+    pub ground_restitution: f32,
+    /// Friction of the character's bodies.
+    pub body_friction: f32,
+    /// Restitution of the character's bodies.
+    pub body_restitution: f32,
+    /// Solver iterations per step (rapier's `num_solver_iterations`).
+    pub solver_iterations: usize,
+    /// Inner PGS iterations per solver iteration (rapier's `num_internal_pgs_iterations`).
+    pub internal_pgs_iterations: usize,
+}
+
+/// Default physics rate, Hz.
+pub const DEFAULT_RATE_HZ: f32 = 240.0;
+/// Default ground friction (rubber soles on a floor).
+pub const DEFAULT_GROUND_FRICTION: f32 = 0.9;
+/// Default ground restitution (bodies do not bounce off floors).
+pub const DEFAULT_GROUND_RESTITUTION: f32 = 0.0;
+/// Default body friction.
+pub const DEFAULT_BODY_FRICTION: f32 = 0.8;
+/// Default body restitution.
+pub const DEFAULT_BODY_RESTITUTION: f32 = 0.1;
+/// Default solver iterations. Measured on 300 random impacts (worst joint separation, cost per
+/// simulated second): 4×1 inner 3.1 cm, 9.0 ms; 1×8 2.1 cm, 6.3 ms; 2×4 1.3 cm, 7.6 ms (chosen:
+/// the margin to the 3 cm explosion bound matters more than the last millisecond).
+pub const DEFAULT_SOLVER_ITERATIONS: usize = 2;
+/// Default inner PGS iterations (see [`DEFAULT_SOLVER_ITERATIONS`]).
+pub const DEFAULT_INTERNAL_PGS_ITERATIONS: usize = 4;
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        PhysicsConfig {
+            rate_hz: DEFAULT_RATE_HZ,
+            gravity: Vec3::new(0.0, -9.81, 0.0),
+            ground_friction: DEFAULT_GROUND_FRICTION,
+            ground_restitution: DEFAULT_GROUND_RESTITUTION,
+            body_friction: DEFAULT_BODY_FRICTION,
+            body_restitution: DEFAULT_BODY_RESTITUTION,
+            solver_iterations: DEFAULT_SOLVER_ITERATIONS,
+            internal_pgs_iterations: DEFAULT_INTERNAL_PGS_ITERATIONS,
+        }
+    }
+}
+
+/// Everything rapier simulates, cloneable as a snapshot (rapier's sets are `Clone`). The
+/// pipeline itself is scratch space and lives in [`World::pipeline`], outside the snapshot.
+#[derive(Clone)]
+pub struct WorldState {
+    pub bodies: RigidBodySet,
+    pub colliders: ColliderSet,
+    pub impulse_joints: ImpulseJointSet,
+    pub multibody_joints: MultibodyJointSet,
+    pub soft_bodies: SoftBodySet,
+    pub islands: IslandManager,
+    pub broad_phase: BroadPhaseBvh,
+    pub narrow_phase: NarrowPhase,
+    pub ccd_solver: CCDSolver,
+    /// Seconds simulated so far.
+    pub time: f32,
+}
+
+/// The ragdoll's handles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ragdoll {
+    pub bodies: [RigidBodyHandle; BODY_COUNT],
+    pub colliders: [ColliderHandle; BODY_COUNT],
+    /// Joint into each body (`None` for the pelvis).
+    pub joints: [Option<ImpulseJointHandle>; BODY_COUNT],
+}
+
+/// A world with the ground and one ragdoll.
+pub struct World {
+    pub state: WorldState,
+    pub ragdoll: Ragdoll,
+    pub ground: ColliderHandle,
+    pub config: PhysicsConfig,
+    params: IntegrationParameters,
+    pipeline: PhysicsPipeline,
+}
+
+fn pose3(position: Vec3, rotation: Quat) -> rapier3d::math::Pose {
+    rapier3d::math::Pose::from_parts(position, rotation)
+}
+
+/// The collider of a character shape in its body's frame.
+fn shape_collider(shape: &Shape) -> ColliderBuilder {
+    match *shape {
+        Shape::Capsule { a, b, radius } => ColliderBuilder::capsule_from_endpoints(a, b, radius),
+        Shape::Cuboid {
+            center,
+            half_extents,
+        } => ColliderBuilder::cuboid(half_extents.x, half_extents.y, half_extents.z)
+            .translation(center),
+        Shape::Sphere { center, radius } => ColliderBuilder::ball(radius).translation(center),
+    }
+}
+
+impl World {
+    /// A world with a ground plane (y = 0) and `character` as a kinematic ragdoll in `pose`.
+    pub fn new(character: &Character, pose: &Pose, config: PhysicsConfig) -> World {
+        let mut state = WorldState {
+            bodies: RigidBodySet::new(),
+            colliders: ColliderSet::new(),
+            impulse_joints: ImpulseJointSet::new(),
+            multibody_joints: MultibodyJointSet::new(),
+            soft_bodies: SoftBodySet::new(),
+            islands: IslandManager::new(),
+            broad_phase: BroadPhaseBvh::new(),
+            narrow_phase: NarrowPhase::new(),
+            ccd_solver: CCDSolver::new(),
+            time: 0.0,
+        };
+        let ground = state.colliders.insert(
+            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Y))
+                .friction(config.ground_friction)
+                .restitution(config.ground_restitution)
+                .collision_groups(InteractionGroups::new(
+                    GROUP_GROUND,
+                    GROUP_RAGDOLL | GROUP_STRIKER,
+                    InteractionTestMode::And,
+                )),
+        );
+        let transforms = forward_kinematics(character, pose);
+        let groups = InteractionGroups::new(
+            GROUP_RAGDOLL,
+            GROUP_GROUND | GROUP_STRIKER,
+            InteractionTestMode::And,
+        );
+        let mut bodies = [RigidBodyHandle::invalid(); BODY_COUNT];
+        let mut colliders = [ColliderHandle::invalid(); BODY_COUNT];
+        let mut joints = [None; BODY_COUNT];
+        for b in Body::ALL {
+            let i = b.index();
+            let t = transforms[i];
+            let body = RigidBodyBuilder::kinematic_position_based()
+                .pose(pose3(t.position, t.rotation))
+                .can_sleep(false);
+            bodies[i] = state.bodies.insert(body);
+            let m = character.mass_properties[i];
+            let collider = shape_collider(&character.shapes[i])
+                .mass_properties(MassProperties::with_inertia_matrix(
+                    m.center_of_mass,
+                    m.mass,
+                    m.inertia,
+                ))
+                .friction(config.body_friction)
+                .restitution(config.body_restitution)
+                .collision_groups(groups)
+                .user_data(i as u128);
+            colliders[i] =
+                state
+                    .colliders
+                    .insert_with_parent(collider, bodies[i], &mut state.bodies);
+            if let Some(p) = b.parent() {
+                let lim = character.limits[i];
+                let joint = SphericalJointBuilder::new()
+                    .local_anchor1(character.joint_offsets[i])
+                    .local_anchor2(Vec3::ZERO)
+                    .contacts_enabled(false)
+                    .limits(JointAxis::AngX, [lim.min.x, lim.max.x])
+                    .limits(JointAxis::AngY, [lim.min.y, lim.max.y])
+                    .limits(JointAxis::AngZ, [lim.min.z, lim.max.z]);
+                joints[i] = Some(state.impulse_joints.insert(
+                    bodies[p.index()],
+                    bodies[i],
+                    joint,
+                    true,
+                ));
+            }
+        }
+        let params = IntegrationParameters {
+            dt: 1.0 / config.rate_hz,
+            num_solver_iterations: config.solver_iterations,
+            num_internal_pgs_iterations: config.internal_pgs_iterations,
+            ..IntegrationParameters::default()
+        };
+        World {
+            state,
+            ragdoll: Ragdoll {
+                bodies,
+                colliders,
+                joints,
+            },
+            ground,
+            config,
+            params,
+            pipeline: PhysicsPipeline::new(),
+        }
+    }
+
+    /// Seconds per physics step.
+    pub fn dt(&self) -> f32 {
+        self.params.dt
+    }
+
+    /// Advances the world one step.
+    pub fn step(&mut self) {
+        let s = &mut self.state;
+        self.pipeline.step(
+            self.config.gravity,
+            &self.params,
+            &mut s.islands,
+            &mut s.broad_phase,
+            &mut s.narrow_phase,
+            &mut s.bodies,
+            &mut s.colliders,
+            &mut s.impulse_joints,
+            &mut s.multibody_joints,
+            &mut s.soft_bodies,
+            &mut s.ccd_solver,
+            &(),
+            &(),
+        );
+        s.time += self.params.dt;
+    }
+
+    /// Moves the kinematic ragdoll so that it reaches `pose` at the end of the next step.
+    pub fn set_kinematic_target(&mut self, character: &Character, pose: &Pose) {
+        let transforms = forward_kinematics(character, pose);
+        for (h, t) in self.ragdoll.bodies.iter().zip(&transforms) {
+            self.state.bodies[*h].set_next_kinematic_position(pose3(t.position, t.rotation));
+        }
+    }
+
+    /// Places the ragdoll in `pose` with body `velocities` and makes every body dynamic.
+    pub fn make_dynamic(
+        &mut self,
+        character: &Character,
+        pose: &Pose,
+        velocities: &[BodyVelocity; BODY_COUNT],
+    ) {
+        let transforms = forward_kinematics(character, pose);
+        for ((h, t), v) in self.ragdoll.bodies.iter().zip(&transforms).zip(velocities) {
+            let body = &mut self.state.bodies[*h];
+            body.set_body_type(RigidBodyType::Dynamic, true);
+            body.set_position(pose3(t.position, t.rotation), true);
+            body.set_linvel(v.linear, true);
+            body.set_angvel(v.angular, true);
+        }
+    }
+
+    /// Makes `body` kinematic again (e.g. to pin the root while the rest simulates); move it
+    /// with [`World::set_kinematic_target`].
+    pub fn pin(&mut self, body: Body) {
+        let h = self.ragdoll.bodies[body.index()];
+        self.state.bodies[h].set_body_type(RigidBodyType::KinematicPositionBased, true);
+    }
+
+    /// True once the ragdoll simulates (after [`World::make_dynamic`]).
+    pub fn is_dynamic(&self) -> bool {
+        self.state.bodies[self.ragdoll.bodies[0]].is_dynamic()
+    }
+
+    /// Every body's frame in the world now.
+    pub fn body_transforms(&self) -> [BodyTransform; BODY_COUNT] {
+        std::array::from_fn(|i| {
+            let p = self.state.bodies[self.ragdoll.bodies[i]].position();
+            BodyTransform {
+                position: p.translation,
+                rotation: p.rotation,
+            }
+        })
+    }
+
+    /// Every body's velocity now (linear at the centre of mass).
+    pub fn body_velocities(&self) -> [BodyVelocity; BODY_COUNT] {
+        std::array::from_fn(|i| {
+            let b = &self.state.bodies[self.ragdoll.bodies[i]];
+            BodyVelocity {
+                linear: b.linvel(),
+                angular: b.angvel(),
+            }
+        })
+    }
+
+    /// The ragdoll's pose now: root at the pelvis' origin, local rotations from body rotations.
+    pub fn pose(&self) -> Pose {
+        pose_from_transforms(&self.body_transforms())
+    }
+
+    /// A copy of the simulated state to rewind to ([`World::restore`]).
+    pub fn snapshot(&self) -> WorldState {
+        self.state.clone()
+    }
+
+    /// Rewinds to a snapshot taken from this world.
+    pub fn restore(&mut self, snapshot: &WorldState) {
+        self.state = snapshot.clone();
+    }
+}
+
+/// The pose whose forward kinematics gives these body rotations (root position from the
+/// pelvis; segment lengths are the character's, so only rotations are read off the others).
+pub fn pose_from_transforms(t: &[BodyTransform; BODY_COUNT]) -> Pose {
+    Pose {
+        root_position: t[0].position,
+        rotations: std::array::from_fn(|i| match Body::ALL[i].parent() {
+            None => t[i].rotation,
+            Some(p) => (t[p.index()].rotation.inverse() * t[i].rotation).normalize(),
+        }),
+    }
+}

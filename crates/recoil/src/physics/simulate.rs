@@ -1,0 +1,413 @@
+//! One impact, simulated: the character plays its base motion kinematically, the ball flies,
+//! the ragdoll turns dynamic one step before contact (from the mocap pose and its velocities),
+//! and the first pass runs with low "ragdoll-like" gains holding the pose at contact.
+
+use crate::character::{BODY_COUNT, Body, Character};
+use crate::library::{BaseKind, Library};
+use crate::motion::{Clip, ClipError, HeadingFrame, Pose, forward_kinematics};
+use crate::physics::controller::{Controller, ControllerConfig};
+use crate::physics::impact::{Ball, ScenarioError, ball_contact, ball_will_hit, spawn_ball};
+use crate::physics::ragdoll::{PhysicsConfig, World};
+use crate::physics::track::{Track, TrackFrame};
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+
+/// What happens: a base motion, the time into it at which the ball is launched, the ball.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Scenario {
+    pub base: BaseKind,
+    /// Seconds into the base motion at launch.
+    pub phase: f32,
+    pub ball: Ball,
+}
+
+/// How a scenario is simulated.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SimulationConfig {
+    pub physics: PhysicsConfig,
+    /// PD gains after contact (pass 1).
+    pub gains: ControllerConfig,
+    /// How long to simulate after contact, s.
+    pub seconds: f32,
+    /// Keep a world snapshot at every recorded frame (for rewinding).
+    pub snapshots: bool,
+}
+
+/// Default seconds simulated after contact.
+pub const DEFAULT_SECONDS_AFTER_CONTACT: f32 = 1.5;
+/// A ball not in contact this long after its planned flight time has missed, s.
+pub const MISS_GRACE_S: f32 = 0.5;
+/// Look-ahead of the contact cast, in physics steps: switching one step early is harmless,
+/// switching late lets the ball bounce off the infinitely heavy kinematic body.
+pub const CONTACT_LOOKAHEAD_STEPS: f32 = 2.0;
+/// "Explosion": a ragdoll body faster than this, m/s.
+pub const EXPLOSION_SPEED: f32 = 30.0;
+/// "Explosion": a joint pulled apart further than this, m.
+pub const EXPLOSION_SEPARATION: f32 = 0.03;
+/// "Sunk": a body below the ground deeper than this, m.
+pub const SUNK_DEPTH: f32 = 0.05;
+
+impl Default for SimulationConfig {
+    fn default() -> Self {
+        SimulationConfig {
+            physics: PhysicsConfig::default(),
+            gains: ControllerConfig::ragdoll_like(),
+            seconds: DEFAULT_SECONDS_AFTER_CONTACT,
+            snapshots: false,
+        }
+    }
+}
+
+/// Where and how hard the ball hit.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ImpactInfo {
+    /// Seconds after launch.
+    pub time_s: f32,
+    pub body: Body,
+    /// Total contact impulse ball ↔ character, N·s.
+    pub impulse_ns: f32,
+}
+
+/// Sanity of a simulation, checked every physics step after contact.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Health {
+    pub nan: bool,
+    /// A body faster than [`EXPLOSION_SPEED`] or a joint apart more than [`EXPLOSION_SEPARATION`].
+    pub explosion: bool,
+    /// A body deeper than [`SUNK_DEPTH`] below the ground.
+    pub sunk: bool,
+    pub max_body_speed: f32,
+    pub max_joint_separation: f32,
+    pub lowest_point: f32,
+}
+
+/// The outcome of one scenario.
+#[derive(Clone)]
+pub struct Simulation {
+    pub scenario: Scenario,
+    /// `None`: the ball missed.
+    pub impact: Option<ImpactInfo>,
+    /// The base motion from launch to contact (or to the end of the wait, on a miss).
+    pub before: Vec<Pose>,
+    pub track: Track,
+    pub health: Health,
+    /// Physics steps taken and the seconds of simulated time they cover.
+    pub steps: usize,
+    pub simulated_s: f32,
+}
+
+impl Simulation {
+    /// The mocap before contact followed by the simulated motion after, as one clip.
+    pub fn clip(&self, name: &str) -> Result<Clip, ClipError> {
+        let poses = self
+            .before
+            .iter()
+            .copied()
+            .chain(self.track.frames.iter().map(|f| f.pose))
+            .collect();
+        Clip::new(name, self.track.fps, poses)
+    }
+}
+
+/// Why a scenario could not be simulated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimulationError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error("the library has no {0:?} base motion")]
+    NoBaseMotion(BaseKind),
+}
+
+/// Checks a scenario and configuration before simulating.
+fn validate(
+    scenario: &Scenario,
+    config: &SimulationConfig,
+    base: &Clip,
+) -> Result<(), ScenarioError> {
+    scenario.ball.validate()?;
+    let range = |field, value: f32, min: f32, max: f32| {
+        if !value.is_finite() {
+            Err(ScenarioError::NotFinite { field, value })
+        } else if value < min || value > max {
+            Err(ScenarioError::OutOfRange {
+                field,
+                value,
+                min,
+                max,
+            })
+        } else {
+            Ok(())
+        }
+    };
+    range("phase", scenario.phase, 0.0, base.duration())?;
+    range("seconds", config.seconds, 0.0, 30.0)?;
+    range("physics rate", config.physics.rate_hz, 30.0, 10_000.0)
+}
+
+/// Simulates `scenario` on `library`'s character.
+pub fn simulate(
+    library: &Library,
+    scenario: &Scenario,
+    config: &SimulationConfig,
+) -> Result<Simulation, SimulationError> {
+    let base = &library
+        .base(scenario.base)
+        .ok_or(SimulationError::NoBaseMotion(scenario.base))?
+        .clip;
+    validate(scenario, config, base)?;
+    let c = &library.character;
+    let mut clip_time = scenario.phase;
+    let start_pose = base.sample(clip_time);
+    let mut world = World::new(c, &start_pose, config.physics.clone());
+    let dt = world.dt();
+    let heading = HeadingFrame::from_root(start_pose.root_position, start_pose.rotations[0]);
+    let target = scenario.ball.target.index();
+    let target_at = |t: f32| {
+        let pose = base.sample(scenario.phase + t);
+        forward_kinematics(c, &pose)[target]
+            .transform_point(c.mass_properties[target].center_of_mass)
+    };
+    let (start, velocity, flight) =
+        scenario
+            .ball
+            .launch(&heading, config.physics.gravity, target_at);
+    let ball = spawn_ball(&mut world, &scenario.ball, start, velocity);
+    let controller = Controller::new(c, &config.gains);
+
+    let frame_dt = 1.0 / base.fps();
+    let mut sim = Simulation {
+        scenario: *scenario,
+        impact: None,
+        before: vec![start_pose],
+        track: Track {
+            fps: base.fps(),
+            ..Track::default()
+        },
+        health: Health {
+            lowest_point: f32::INFINITY,
+            ..Health::default()
+        },
+        steps: 0,
+        simulated_s: 0.0,
+    };
+    let mut contact_at: Option<f32> = None;
+    let mut cast_body = None;
+    let mut impulse_total = 0.0;
+    let mut frame_impulse = 0.0;
+    loop {
+        let now = world.state.time;
+        if contact_at.is_none() {
+            if let Some(body) = ball_will_hit(&world, &ball, CONTACT_LOOKAHEAD_STEPS * dt) {
+                let pose = base.sample(clip_time);
+                world.make_dynamic(c, &pose, &base.body_velocities(c, clip_time));
+                controller.set_targets(&mut world, &pose, None);
+                contact_at = Some(now);
+                cast_body = Some(body);
+                sim.track
+                    .frames
+                    .push(TrackFrame::record(&world, c, 0.0, 0.0));
+                if config.snapshots {
+                    sim.track.snapshots.push(world.snapshot());
+                }
+            } else if now > flight + MISS_GRACE_S {
+                break;
+            } else {
+                clip_time += dt;
+                world.set_kinematic_target(c, &base.sample(clip_time));
+                // Mocap frames before contact, at the clip rate.
+                let next_frame = scenario.phase + sim.before.len() as f32 * frame_dt;
+                if clip_time + 0.5 * dt >= next_frame {
+                    sim.before.push(base.sample(next_frame));
+                }
+            }
+        }
+        world.step();
+        sim.steps += 1;
+        let Some(t0) = contact_at else { continue };
+        let (impulse, body) = ball_contact(&world, &ball);
+        impulse_total += impulse;
+        frame_impulse += impulse;
+        if body.is_some() && sim.impact.is_none() {
+            sim.impact = Some(ImpactInfo {
+                time_s: t0,
+                body: body.unwrap_or(Body::Pelvis),
+                impulse_ns: 0.0,
+            });
+        }
+        check_health(&world, c, &mut sim.health);
+        let since = world.state.time - t0;
+        let next = sim.track.frames.len() as f32 * frame_dt;
+        if since + 0.5 * dt >= next {
+            sim.track
+                .frames
+                .push(TrackFrame::record(&world, c, next, frame_impulse));
+            frame_impulse = 0.0;
+            if config.snapshots {
+                sim.track.snapshots.push(world.snapshot());
+            }
+        }
+        if since + 0.5 * dt >= config.seconds {
+            break;
+        }
+    }
+    sim.simulated_s = sim.steps as f32 * dt;
+    if let Some(t0) = contact_at {
+        // A contact the cast foresaw but the solver resolved without impulse still counts.
+        let body = sim
+            .impact
+            .map(|i| i.body)
+            .or(cast_body)
+            .unwrap_or(Body::Pelvis);
+        sim.impact = Some(ImpactInfo {
+            time_s: t0,
+            body,
+            impulse_ns: impulse_total,
+        });
+    }
+    Ok(sim)
+}
+
+/// Updates `health` from the world now.
+fn check_health(world: &World, character: &Character, health: &mut Health) {
+    let bodies = world.body_transforms();
+    let velocities = world.body_velocities();
+    for i in 0..BODY_COUNT {
+        let (t, v) = (bodies[i], velocities[i]);
+        if !(t.position.is_finite()
+            && t.rotation.is_finite()
+            && v.linear.is_finite()
+            && v.angular.is_finite())
+        {
+            health.nan = true;
+            continue;
+        }
+        health.max_body_speed = health.max_body_speed.max(v.linear.length());
+        let low = character.shapes[i].lowest_point(t.position, t.rotation);
+        health.lowest_point = health.lowest_point.min(low);
+        if let Some(p) = Body::ALL[i].parent() {
+            let anchor = bodies[p.index()].transform_point(character.joint_offsets[i]);
+            health.max_joint_separation =
+                health.max_joint_separation.max(anchor.distance(t.position));
+        }
+    }
+    health.explosion |= health.max_body_speed > EXPLOSION_SPEED
+        || health.max_joint_separation > EXPLOSION_SEPARATION;
+    health.sunk |= health.lowest_point < -SUNK_DEPTH;
+}
+
+/// Ranges of the training distribution of random impacts.
+pub const RANDOM_SPEED: std::ops::Range<f32> = 3.0..15.0;
+/// Launch heights of random impacts, m.
+pub const RANDOM_HEIGHT: std::ops::Range<f32> = 0.5..1.8;
+/// Ball masses of random impacts, kg.
+pub const RANDOM_MASS: std::ops::Range<f32> = 2.0..10.0;
+/// Ball radii of random impacts, m.
+pub const RANDOM_RADIUS: std::ops::Range<f32> = 0.08..0.15;
+/// Random launches leave at least this much of the base motion to fly in, s.
+pub const RANDOM_PHASE_MARGIN_S: f32 = 1.0;
+
+/// A random launch time into `base`, leaving [`RANDOM_PHASE_MARGIN_S`] of it to fly in.
+fn phase_in(library: &Library, base: BaseKind, rng: &mut rand_chacha::ChaCha8Rng) -> f32 {
+    let duration = library.base(base).map_or(0.0, |m| m.clip.duration());
+    rng.random_range(0.0..(duration - RANDOM_PHASE_MARGIN_S).max(1e-3))
+}
+
+/// A random launch time into `base` drawn from `seed`.
+pub fn random_phase(library: &Library, base: BaseKind, seed: u64) -> f32 {
+    phase_in(
+        library,
+        base,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+    )
+}
+
+/// A random scenario of the training distribution: speed 3–15 m/s, any azimuth, launch height
+/// 0.5–1.8 m, any target body, walk or idle, ball 2–10 kg; the `index`-th of the stream `seed`.
+pub fn random_scenario(library: &Library, seed: u64, index: u64) -> Scenario {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(index);
+    let base = if rng.random_bool(0.5) {
+        BaseKind::Walk
+    } else {
+        BaseKind::Idle
+    };
+    let phase = phase_in(library, base, &mut rng);
+    let ball = Ball {
+        mass: rng.random_range(RANDOM_MASS),
+        radius: rng.random_range(RANDOM_RADIUS),
+        speed: rng.random_range(RANDOM_SPEED),
+        launch_azimuth: rng.random_range(-180.0..180.0),
+        launch_height: rng.random_range(RANDOM_HEIGHT),
+        launch_distance: crate::physics::impact::DEFAULT_BALL_DISTANCE,
+        target: Body::ALL[rng.random_range(0..BODY_COUNT)],
+    };
+    Scenario { base, phase, ball }
+}
+
+/// Counts over many random impacts ([`stress`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StressReport {
+    pub impacts: usize,
+    pub hits: usize,
+    pub misses: usize,
+    pub nan: usize,
+    pub explosions: usize,
+    pub sunk: usize,
+    /// Physics cost: seconds of compute per second simulated (one thread), in ms.
+    pub physics_ms_per_sim_s: f64,
+    pub max_body_speed: f32,
+    pub max_joint_separation: f32,
+    pub lowest_point: f32,
+}
+
+/// Simulates `count` random scenarios of the stream `seed` ([`random_scenario`]) in parallel
+/// (rayon), calling `progress` after each. Deterministic: the counts depend only on the seed.
+pub fn stress(
+    library: &Library,
+    count: usize,
+    seed: u64,
+    config: &SimulationConfig,
+    progress: &(dyn Fn() + Sync),
+) -> Result<StressReport, SimulationError> {
+    use rayon::prelude::*;
+    let results: Vec<(Health, bool, f32, f64)> = (0..count as u64)
+        .into_par_iter()
+        .map(|i| {
+            let scenario = random_scenario(library, seed, i);
+            let start = std::time::Instant::now();
+            let sim = simulate(library, &scenario, config)?;
+            let cost = start.elapsed().as_secs_f64();
+            progress();
+            Ok((sim.health, sim.impact.is_some(), sim.simulated_s, cost))
+        })
+        .collect::<Result<_, SimulationError>>()?;
+    let mut r = StressReport {
+        impacts: count,
+        lowest_point: f32::INFINITY,
+        ..StressReport::default()
+    };
+    let (mut cost, mut simulated) = (0.0, 0.0);
+    for (h, hit, sim_s, c) in results {
+        r.hits += usize::from(hit);
+        r.misses += usize::from(!hit);
+        r.nan += usize::from(h.nan);
+        r.explosions += usize::from(h.explosion);
+        r.sunk += usize::from(h.sunk);
+        r.max_body_speed = r.max_body_speed.max(h.max_body_speed);
+        r.max_joint_separation = r.max_joint_separation.max(h.max_joint_separation);
+        if hit {
+            r.lowest_point = r.lowest_point.min(h.lowest_point);
+        }
+        cost += c;
+        simulated += sim_s as f64;
+    }
+    r.physics_ms_per_sim_s = if simulated > 0.0 {
+        cost * 1000.0 / simulated
+    } else {
+        0.0
+    };
+    if !r.lowest_point.is_finite() {
+        r.lowest_point = 0.0;
+    }
+    Ok(r)
+}

@@ -1,0 +1,117 @@
+//! The simulation track: what the simulation did after contact, sampled at the clip rate so
+//! simulated and captured frames compare one to one.
+
+use crate::character::{BODY_COUNT, Body, Character};
+use crate::motion::{BodyTransform, BodyVelocity, Clip, ClipError, Pose};
+use crate::physics::ragdoll::{World, WorldState};
+use glam::Vec3;
+
+/// One recorded frame (world frame, metres, m/s, rad/s).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackFrame {
+    /// Seconds since contact.
+    pub time: f32,
+    pub bodies: [BodyTransform; BODY_COUNT],
+    pub velocities: [BodyVelocity; BODY_COUNT],
+    /// Left and right foot touching the ground.
+    pub foot_contacts: [bool; 2],
+    pub center_of_mass: Vec3,
+    pub center_of_mass_velocity: Vec3,
+    /// Contact impulse between striker and character during the frame, N·s.
+    pub contact_impulse: f32,
+    /// Root position and local rotations read off the bodies.
+    pub pose: Pose,
+}
+
+/// Frames from contact on, at `fps`, plus (optionally) a world snapshot at each frame.
+#[derive(Clone, Default)]
+pub struct Track {
+    pub fps: f32,
+    pub frames: Vec<TrackFrame>,
+    /// World state at each frame, to rewind to ([`World::restore`]); empty unless asked for.
+    pub snapshots: Vec<WorldState>,
+}
+
+impl TrackFrame {
+    /// Reads the frame off `world` now.
+    pub fn record(
+        world: &World,
+        character: &Character,
+        time: f32,
+        contact_impulse: f32,
+    ) -> TrackFrame {
+        let bodies = world.body_transforms();
+        let velocities = world.body_velocities();
+        let mut mass = 0.0;
+        let (mut com, mut com_v) = (Vec3::ZERO, Vec3::ZERO);
+        for i in 0..BODY_COUNT {
+            let m = character.mass_properties[i];
+            com += bodies[i].transform_point(m.center_of_mass) * m.mass;
+            com_v += velocities[i].linear * m.mass;
+            mass += m.mass;
+        }
+        let touching = |b: Body| {
+            world
+                .state
+                .narrow_phase
+                .contact_pair(world.ragdoll.colliders[b.index()], world.ground)
+                .is_some_and(|p| p.has_any_active_contact())
+        };
+        TrackFrame {
+            time,
+            bodies,
+            velocities,
+            foot_contacts: [touching(Body::FootL), touching(Body::FootR)],
+            center_of_mass: com / mass,
+            center_of_mass_velocity: com_v / mass,
+            contact_impulse,
+            pose: crate::physics::ragdoll::pose_from_transforms(&bodies),
+        }
+    }
+}
+
+impl Track {
+    /// The track's poses as a clip.
+    pub fn clip(&self, name: &str) -> Result<Clip, ClipError> {
+        Clip::new(name, self.fps, self.frames.iter().map(|f| f.pose).collect())
+    }
+
+    /// A hash of every recorded number's bits (FNV-1a): equal hashes mean bit-identical tracks.
+    pub fn bit_hash(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |x: f32| {
+            for byte in x.to_bits().to_le_bytes() {
+                h ^= byte as u64;
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        for f in &self.frames {
+            eat(f.time);
+            for (t, v) in f.bodies.iter().zip(&f.velocities) {
+                t.position
+                    .to_array()
+                    .into_iter()
+                    .chain(t.rotation.to_array())
+                    .for_each(&mut eat);
+                v.linear
+                    .to_array()
+                    .into_iter()
+                    .chain(v.angular.to_array())
+                    .for_each(&mut eat);
+            }
+            eat(f.contact_impulse);
+            eat(f32::from(
+                u8::from(f.foot_contacts[0]) + 2 * u8::from(f.foot_contacts[1]),
+            ));
+        }
+        h
+    }
+
+    /// Fastest body speed over the track, m/s.
+    pub fn max_body_speed(&self) -> f32 {
+        self.frames
+            .iter()
+            .flat_map(|f| f.velocities.iter().map(|v| v.linear.length()))
+            .fold(0.0, f32::max)
+    }
+}
