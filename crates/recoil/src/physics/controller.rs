@@ -10,7 +10,7 @@
 
 use crate::character::{BODY_COUNT, Body, Character};
 use crate::motion::{Pose, forward_kinematics};
-use crate::physics::ragdoll::World;
+use crate::physics::ragdoll::{Ragdoll, World, WorldState};
 use glam::{Mat3, Vec3};
 use rapier3d::prelude::{JointAxis, MotorModel};
 use serde::Serialize;
@@ -143,12 +143,23 @@ impl Controller {
     /// moment `dt` later, the damping term tracks the target's joint rates too (feed-forward:
     /// τ = I_eff (kp (q_t ⊖ q) + kd (ω_t − ω))) instead of braking every motion.
     pub fn set_targets(&self, world: &mut World, target: &Pose, velocity: Option<(&Pose, f32)>) {
+        self.drive(&mut world.state, &world.ragdoll, target, velocity);
+    }
+
+    /// [`Controller::set_targets`] for any ragdoll of a world's state.
+    pub fn drive(
+        &self,
+        state: &mut WorldState,
+        ragdoll: &Ragdoll,
+        target: &Pose,
+        velocity: Option<(&Pose, f32)>,
+    ) {
         for b in Body::ALL.iter().skip(1) {
             let i = b.index();
-            let Some(handle) = world.ragdoll.joints[i] else {
+            let Some(handle) = ragdoll.joints[i] else {
                 continue;
             };
-            let Some(joint) = world.state.impulse_joints.get_mut(handle, true) else {
+            let Some(joint) = state.impulse_joints.get_mut(handle, true) else {
                 continue;
             };
             let angles = motor_angles(target.rotations[i]);

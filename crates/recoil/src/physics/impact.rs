@@ -149,7 +149,8 @@ impl Ball {
 
     /// Launch position and velocity (world) for a character whose heading frame at launch is
     /// `heading` and whose target body's centre of mass will be at `target_at(t)` t seconds after
-    /// launch. Returns the planned flight time too.
+    /// launch (fixed-point iteration on the flight time; the launch speed is always `speed`).
+    /// Returns the planned flight time too.
     pub fn launch(
         &self,
         heading: &HeadingFrame,
@@ -170,7 +171,9 @@ impl Ball {
             // Keep the speed: the flight time that makes |v| equal it.
             t = ((d - 0.5 * gravity * t * t).length() / self.speed).clamp(1e-3, MAX_FLIGHT_S);
         }
-        (start, v, t)
+        // Out of reach (too slow for gravity, or a flight longer than MAX_FLIGHT_S): the ball
+        // still leaves at its speed, toward the best aim, and falls short.
+        (start, v.normalize_or(Vec3::Y) * self.speed, t)
     }
 }
 

@@ -150,54 +150,7 @@ impl World {
                     InteractionTestMode::And,
                 )),
         );
-        let transforms = forward_kinematics(character, pose);
-        let groups = InteractionGroups::new(
-            GROUP_RAGDOLL,
-            GROUP_GROUND | GROUP_STRIKER,
-            InteractionTestMode::And,
-        );
-        let mut bodies = [RigidBodyHandle::invalid(); BODY_COUNT];
-        let mut colliders = [ColliderHandle::invalid(); BODY_COUNT];
-        let mut joints = [None; BODY_COUNT];
-        for b in Body::ALL {
-            let i = b.index();
-            let t = transforms[i];
-            let body = RigidBodyBuilder::kinematic_position_based()
-                .pose(pose3(t.position, t.rotation))
-                .can_sleep(false);
-            bodies[i] = state.bodies.insert(body);
-            let m = character.mass_properties[i];
-            let collider = shape_collider(&character.shapes[i])
-                .mass_properties(MassProperties::with_inertia_matrix(
-                    m.center_of_mass,
-                    m.mass,
-                    m.inertia,
-                ))
-                .friction(config.body_friction)
-                .restitution(config.body_restitution)
-                .collision_groups(groups)
-                .user_data(i as u128);
-            colliders[i] =
-                state
-                    .colliders
-                    .insert_with_parent(collider, bodies[i], &mut state.bodies);
-            if let Some(p) = b.parent() {
-                let lim = character.limits[i];
-                let joint = SphericalJointBuilder::new()
-                    .local_anchor1(character.joint_offsets[i])
-                    .local_anchor2(Vec3::ZERO)
-                    .contacts_enabled(false)
-                    .limits(JointAxis::AngX, [lim.min.x, lim.max.x])
-                    .limits(JointAxis::AngY, [lim.min.y, lim.max.y])
-                    .limits(JointAxis::AngZ, [lim.min.z, lim.max.z]);
-                joints[i] = Some(state.impulse_joints.insert(
-                    bodies[p.index()],
-                    bodies[i],
-                    joint,
-                    true,
-                ));
-            }
-        }
+        let ragdoll = insert_ragdoll(&mut state, character, pose, &config);
         let params = IntegrationParameters {
             dt: 1.0 / config.rate_hz,
             num_solver_iterations: config.solver_iterations,
@@ -206,11 +159,7 @@ impl World {
         };
         World {
             state,
-            ragdoll: Ragdoll {
-                bodies,
-                colliders,
-                joints,
-            },
+            ragdoll,
             ground,
             config,
             params,
@@ -316,6 +265,68 @@ impl World {
     /// Rewinds to a snapshot taken from this world.
     pub fn restore(&mut self, snapshot: &WorldState) {
         self.state = snapshot.clone();
+    }
+}
+
+/// Inserts `character` into `state` as a kinematic ragdoll in `pose` (more than one may share
+/// a world).
+pub fn insert_ragdoll(
+    state: &mut WorldState,
+    character: &Character,
+    pose: &Pose,
+    config: &PhysicsConfig,
+) -> Ragdoll {
+    let transforms = forward_kinematics(character, pose);
+    let groups = InteractionGroups::new(
+        GROUP_RAGDOLL,
+        GROUP_GROUND | GROUP_STRIKER,
+        InteractionTestMode::And,
+    );
+    let mut bodies = [RigidBodyHandle::invalid(); BODY_COUNT];
+    let mut colliders = [ColliderHandle::invalid(); BODY_COUNT];
+    let mut joints = [None; BODY_COUNT];
+    for b in Body::ALL {
+        let i = b.index();
+        let t = transforms[i];
+        let body = RigidBodyBuilder::kinematic_position_based()
+            .pose(pose3(t.position, t.rotation))
+            .can_sleep(false);
+        bodies[i] = state.bodies.insert(body);
+        let m = character.mass_properties[i];
+        let collider = shape_collider(&character.shapes[i])
+            .mass_properties(MassProperties::with_inertia_matrix(
+                m.center_of_mass,
+                m.mass,
+                m.inertia,
+            ))
+            .friction(config.body_friction)
+            .restitution(config.body_restitution)
+            .collision_groups(groups)
+            .user_data(i as u128);
+        colliders[i] = state
+            .colliders
+            .insert_with_parent(collider, bodies[i], &mut state.bodies);
+        if let Some(p) = b.parent() {
+            let lim = character.limits[i];
+            let joint = SphericalJointBuilder::new()
+                .local_anchor1(character.joint_offsets[i])
+                .local_anchor2(Vec3::ZERO)
+                .contacts_enabled(false)
+                .limits(JointAxis::AngX, [lim.min.x, lim.max.x])
+                .limits(JointAxis::AngY, [lim.min.y, lim.max.y])
+                .limits(JointAxis::AngZ, [lim.min.z, lim.max.z]);
+            joints[i] = Some(state.impulse_joints.insert(
+                bodies[p.index()],
+                bodies[i],
+                joint,
+                true,
+            ));
+        }
+    }
+    Ragdoll {
+        bodies,
+        colliders,
+        joints,
     }
 }
 

@@ -40,6 +40,9 @@ pub const MISS_GRACE_S: f32 = 0.5;
 /// Look-ahead of the contact cast, in physics steps: switching one step early is harmless,
 /// switching late lets the ball bounce off the infinitely heavy kinematic body.
 pub const CONTACT_LOOKAHEAD_STEPS: f32 = 2.0;
+/// The lowest aim point, in ball radii above the ground (a foot's centre sits lower than most
+/// balls' radius).
+pub const AIM_ABOVE_GROUND_RADII: f32 = 1.05;
 /// "Explosion": a ragdoll body faster than this, m/s.
 pub const EXPLOSION_SPEED: f32 = 30.0;
 /// "Explosion": a joint pulled apart further than this, m.
@@ -82,7 +85,7 @@ pub struct Health {
 }
 
 /// The outcome of one scenario.
-#[derive(Clone)]
+#[derive(Clone, Debug)]
 pub struct Simulation {
     pub scenario: Scenario,
     /// `None`: the ball missed.
@@ -164,8 +167,11 @@ pub fn simulate(
     let target = scenario.ball.target.index();
     let target_at = |t: f32| {
         let pose = base.sample(scenario.phase + t);
-        forward_kinematics(c, &pose)[target]
-            .transform_point(c.mass_properties[target].center_of_mass)
+        let mut p = forward_kinematics(c, &pose)[target]
+            .transform_point(c.mass_properties[target].center_of_mass);
+        // A ball cannot fly lower than its radius: aim feet-high targets just above the floor.
+        p.y = p.y.max(scenario.ball.radius * AIM_ABOVE_GROUND_RADII);
+        p
     };
     let (start, velocity, flight) =
         scenario
@@ -306,6 +312,18 @@ pub const RANDOM_RADIUS: std::ops::Range<f32> = 0.08..0.15;
 /// Random launches leave at least this much of the base motion to fly in, s.
 pub const RANDOM_PHASE_MARGIN_S: f32 = 1.0;
 
+/// Fraction of a throw's flat-ground range (v²/g) that random launches stand off, plus
+/// [`RANDOM_MIN_DISTANCE`]: slow balls are thrown from close by, so every ball can arrive.
+pub const RANDOM_RANGE_FRACTION: f32 = 0.6;
+/// Closest random launch, m.
+pub const RANDOM_MIN_DISTANCE: f32 = 0.6;
+
+/// Launch distance of a random throw at `speed` (m/s): reachable, at most the default.
+pub fn launch_distance_for(speed: f32) -> f32 {
+    (RANDOM_MIN_DISTANCE + RANDOM_RANGE_FRACTION * speed * speed / 9.81)
+        .min(crate::physics::impact::DEFAULT_BALL_DISTANCE)
+}
+
 /// A random launch time into `base`, leaving [`RANDOM_PHASE_MARGIN_S`] of it to fly in.
 fn phase_in(library: &Library, base: BaseKind, rng: &mut rand_chacha::ChaCha8Rng) -> f32 {
     let duration = library.base(base).map_or(0.0, |m| m.clip.duration());
@@ -332,13 +350,14 @@ pub fn random_scenario(library: &Library, seed: u64, index: u64) -> Scenario {
         BaseKind::Idle
     };
     let phase = phase_in(library, base, &mut rng);
+    let speed = rng.random_range(RANDOM_SPEED);
     let ball = Ball {
         mass: rng.random_range(RANDOM_MASS),
         radius: rng.random_range(RANDOM_RADIUS),
-        speed: rng.random_range(RANDOM_SPEED),
+        speed,
         launch_azimuth: rng.random_range(-180.0..180.0),
         launch_height: rng.random_range(RANDOM_HEIGHT),
-        launch_distance: crate::physics::impact::DEFAULT_BALL_DISTANCE,
+        launch_distance: launch_distance_for(speed),
         target: Body::ALL[rng.random_range(0..BODY_COUNT)],
     };
     Scenario { base, phase, ball }

@@ -70,6 +70,16 @@ impl TrackFrame {
     }
 }
 
+impl std::fmt::Debug for Track {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Track")
+            .field("fps", &self.fps)
+            .field("frames", &self.frames.len())
+            .field("snapshots", &self.snapshots.len())
+            .finish()
+    }
+}
+
 impl Track {
     /// The track's poses as a clip.
     pub fn clip(&self, name: &str) -> Result<Clip, ClipError> {

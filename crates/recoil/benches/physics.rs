@@ -1,0 +1,78 @@
+//! Physics cost: one 240 Hz step and one simulated second, for one ragdoll and for ten in one
+//! world, each ragdoll dynamic on the ground with its PD servos holding the fight-idle pose.
+//! `cargo bench -p recoil --bench physics`; ms per simulated second is the "1 s" rows' time.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use glam::Vec3;
+use recoil::library::BaseKind;
+use recoil::physics::ragdoll::{Ragdoll, insert_ragdoll};
+use recoil::physics::{Controller, ControllerConfig, PhysicsConfig, World};
+use recoil::{Library, Pose};
+
+/// Spacing of the ragdolls in the ten-ragdoll world, m.
+const SPACING: f32 = 1.5;
+
+fn world_with(lib: &Library, count: usize) -> (World, Vec<Ragdoll>, Controller, Pose) {
+    let c = &lib.character;
+    let idle = &lib.base(BaseKind::Idle).expect("idle").clip;
+    let pose = idle.sample(0.0);
+    let velocities = idle.body_velocities(c, 0.0);
+    let mut world = World::new(c, &pose, PhysicsConfig::default());
+    world.make_dynamic(c, &pose, &velocities);
+    let controller = Controller::new(c, &ControllerConfig::ragdoll_like());
+    controller.set_targets(&mut world, &pose, None);
+    let mut others = Vec::new();
+    for k in 1..count {
+        let mut shifted = pose;
+        shifted.root_position += Vec3::X * SPACING * k as f32;
+        let config = world.config.clone();
+        let ragdoll = insert_ragdoll(&mut world.state, c, &shifted, &config);
+        for (h, t) in ragdoll
+            .bodies
+            .iter()
+            .zip(recoil::motion::forward_kinematics(c, &shifted))
+        {
+            let body = &mut world.state.bodies[*h];
+            body.set_body_type(rapier3d::prelude::RigidBodyType::Dynamic, true);
+            body.set_position(
+                rapier3d::math::Pose::from_parts(t.position, t.rotation),
+                true,
+            );
+        }
+        controller.drive(&mut world.state, &ragdoll, &pose, None);
+        others.push(ragdoll);
+    }
+    (world, others, controller, pose)
+}
+
+fn bench(c: &mut Criterion) {
+    let lib = Library::embedded().expect("library");
+    let mut group = c.benchmark_group("physics");
+    for count in [1usize, 10] {
+        let (mut world, _others, _controller, _pose) = world_with(&lib, count);
+        // Let contacts settle so the step measured is a steady one.
+        for _ in 0..48 {
+            world.step();
+        }
+        group.bench_with_input(BenchmarkId::new("step_240hz", count), &count, |b, _| {
+            b.iter(|| world.step())
+        });
+        let steps = world.config.rate_hz as usize;
+        group.sample_size(10);
+        group.bench_with_input(
+            BenchmarkId::new("one_simulated_second", count),
+            &count,
+            |b, _| {
+                b.iter(|| {
+                    for _ in 0..steps {
+                        world.step();
+                    }
+                })
+            },
+        );
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

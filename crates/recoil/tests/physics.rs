@@ -1,0 +1,294 @@
+//! The ragdoll, its servos and impacts.
+
+use recoil::library::BaseKind;
+use recoil::motion::pose::rotation_angle_between;
+use recoil::physics::impact::ScenarioError;
+use recoil::physics::simulate::{
+    Scenario, SimulationConfig, SimulationError, random_scenario, simulate,
+};
+use recoil::physics::{Ball, Controller, ControllerConfig, PhysicsConfig, World};
+use recoil::{Body, Library};
+use std::sync::OnceLock;
+
+fn library() -> &'static Library {
+    static LIBRARY: OnceLock<Library> = OnceLock::new();
+    LIBRARY.get_or_init(|| Library::embedded().expect("embedded library loads"))
+}
+
+fn scenario(base: BaseKind, ball: Ball) -> Scenario {
+    Scenario {
+        base,
+        phase: 0.3,
+        ball,
+    }
+}
+
+#[test]
+fn servos_track_the_walk_with_the_root_pinned() {
+    let lib = library();
+    let c = &lib.character;
+    let walk = &lib.base(BaseKind::Walk).unwrap().clip;
+    let mut world = World::new(c, &walk.sample(0.0), PhysicsConfig::default());
+    world.make_dynamic(c, &walk.sample(0.0), &walk.body_velocities(c, 0.0));
+    world.pin(Body::Pelvis);
+    let controller = Controller::new(c, &ControllerConfig::tracking());
+    let dt = world.dt();
+    let mut worst = 0.0f32;
+    for step in 0..(walk.duration() / dt) as usize {
+        let t = (step + 1) as f32 * dt;
+        let target = walk.sample(t);
+        world.set_kinematic_target(c, &target);
+        controller.set_targets(&mut world, &target, Some((&walk.sample(t + dt), dt)));
+        world.step();
+        let pose = world.pose();
+        if t > 0.1 {
+            for b in Body::ALL.iter().skip(1) {
+                worst = worst.max(rotation_angle_between(
+                    pose.rotations[b.index()],
+                    target.rotations[b.index()],
+                ));
+            }
+        }
+    }
+    assert!(
+        worst.to_degrees() < 10.0,
+        "worst joint error {:.1}°",
+        worst.to_degrees()
+    );
+}
+
+#[test]
+fn the_same_scenario_gives_bit_identical_tracks_also_on_two_threads() {
+    let lib = library();
+    let config = SimulationConfig::default();
+    let scenarios: Vec<Scenario> = (0..4).map(|i| random_scenario(lib, 11, i)).collect();
+    let hashes: Vec<u64> = scenarios
+        .iter()
+        .map(|s| simulate(lib, s, &config).unwrap().track.bit_hash())
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let parallel: Vec<u64> = pool.install(|| {
+        use rayon::prelude::*;
+        scenarios
+            .par_iter()
+            .map(|s| simulate(lib, s, &config).unwrap().track.bit_hash())
+            .collect()
+    });
+    assert_eq!(hashes, parallel);
+    assert!(
+        hashes.windows(2).all(|w| w[0] != w[1]),
+        "different scenarios differ"
+    );
+}
+
+#[test]
+fn a_rewound_world_replays_bit_exactly() {
+    let lib = library();
+    let c = &lib.character;
+    let idle = &lib.base(BaseKind::Idle).unwrap().clip;
+    let mut world = World::new(c, &idle.sample(0.0), PhysicsConfig::default());
+    world.make_dynamic(c, &idle.sample(0.0), &idle.body_velocities(c, 0.0));
+    Controller::new(c, &ControllerConfig::ragdoll_like()).set_targets(
+        &mut world,
+        &idle.sample(0.0),
+        None,
+    );
+    for _ in 0..30 {
+        world.step();
+    }
+    let snapshot = world.snapshot();
+    let run = |world: &mut World| {
+        for _ in 0..60 {
+            world.step();
+        }
+        world.body_transforms().map(|t| {
+            (
+                t.position.to_array().map(f32::to_bits),
+                t.rotation.to_array().map(f32::to_bits),
+            )
+        })
+    };
+    let first = run(&mut world);
+    world.restore(&snapshot);
+    assert_eq!(run(&mut world), first);
+}
+
+#[test]
+fn a_ball_pushes_the_character_along_its_flight() {
+    let lib = library();
+    // From straight ahead into the chest of the standing fight idle.
+    let ball = Ball {
+        launch_azimuth: 0.0,
+        speed: 10.0,
+        mass: 6.0,
+        ..Ball::default()
+    };
+    let sim = simulate(
+        lib,
+        &scenario(BaseKind::Idle, ball),
+        &SimulationConfig::default(),
+    )
+    .unwrap();
+    let impact = sim.impact.expect("hits");
+    assert_eq!(impact.body, Body::Chest);
+    assert!(impact.impulse_ns > 10.0, "impulse {}", impact.impulse_ns);
+    // The ball flies toward the character (against its heading): the centre of mass moves so.
+    let frames = &sim.track.frames;
+    let first = &frames[0];
+    let heading =
+        recoil::motion::HeadingFrame::from_root(first.pose.root_position, first.pose.rotations[0]);
+    let before = heading.to_local_vector(first.center_of_mass_velocity).z;
+    let after = heading.to_local_vector(frames[3].center_of_mass_velocity).z;
+    assert!(
+        after < before - 0.2,
+        "COM velocity along the heading {before} → {after}"
+    );
+    assert!(
+        !sim.health.nan && !sim.health.explosion && !sim.health.sunk,
+        "{:?}",
+        sim.health
+    );
+}
+
+#[test]
+fn a_40_m_per_s_ball_hits_without_exploding() {
+    let lib = library();
+    let ball = Ball {
+        speed: 40.0,
+        mass: 3.0,
+        ..Ball::default()
+    };
+    let sim = simulate(
+        lib,
+        &scenario(BaseKind::Walk, ball),
+        &SimulationConfig::default(),
+    )
+    .unwrap();
+    assert!(sim.impact.is_some(), "CCD catches the fast ball");
+    assert!(!sim.health.nan && !sim.health.explosion, "{:?}", sim.health);
+}
+
+#[test]
+fn a_ball_that_falls_short_is_a_miss_not_an_error() {
+    let lib = library();
+    let ball = Ball {
+        speed: 0.5,
+        launch_distance: 20.0,
+        ..Ball::default()
+    };
+    let sim = simulate(
+        lib,
+        &scenario(BaseKind::Walk, ball),
+        &SimulationConfig::default(),
+    )
+    .unwrap();
+    assert!(sim.impact.is_none());
+    assert!(sim.track.frames.is_empty());
+    assert!(sim.before.len() > 1, "the base motion played on");
+}
+
+#[test]
+fn the_look_ahead_switches_before_contact() {
+    let lib = library();
+    let sim = simulate(
+        lib,
+        &scenario(BaseKind::Walk, Ball::default()),
+        &SimulationConfig::default(),
+    )
+    .unwrap();
+    // The first frame is recorded at the switch: the ball has not yet pushed anything.
+    let first = &sim.track.frames[0];
+    assert_eq!(first.contact_impulse, 0.0);
+    assert!(
+        sim.track
+            .frames
+            .iter()
+            .skip(1)
+            .take(3)
+            .any(|f| f.contact_impulse > 0.0)
+    );
+}
+
+#[test]
+fn bad_scenarios_are_typed_errors_with_ranges() {
+    let lib = library();
+    let config = SimulationConfig::default();
+    let bad = |ball: Ball| simulate(lib, &scenario(BaseKind::Walk, ball), &config).err();
+    for (ball, field) in [
+        (
+            Ball {
+                mass: -1.0,
+                ..Ball::default()
+            },
+            "mass",
+        ),
+        (
+            Ball {
+                radius: 0.0,
+                ..Ball::default()
+            },
+            "radius",
+        ),
+        (
+            Ball {
+                speed: 250.0,
+                ..Ball::default()
+            },
+            "speed",
+        ),
+        (
+            Ball {
+                speed: f32::NAN,
+                ..Ball::default()
+            },
+            "speed",
+        ),
+        (
+            Ball {
+                launch_height: f32::INFINITY,
+                ..Ball::default()
+            },
+            "height",
+        ),
+    ] {
+        let e = bad(ball).expect("rejected");
+        assert!(e.to_string().contains(field), "{e}");
+        assert!(matches!(
+            e,
+            SimulationError::Scenario(
+                ScenarioError::OutOfRange { .. } | ScenarioError::NotFinite { .. }
+            )
+        ));
+    }
+    let late = Scenario {
+        phase: 99.0,
+        ..scenario(BaseKind::Walk, Ball::default())
+    };
+    assert!(
+        simulate(lib, &late, &config)
+            .unwrap_err()
+            .to_string()
+            .contains("phase")
+    );
+    assert!(matches!(
+        Ball::parse("target=knee", Ball::default()),
+        Err(ScenarioError::UnknownBody { .. })
+    ));
+    assert!(matches!(
+        Ball::parse("spin=3", Ball::default()),
+        Err(ScenarioError::UnknownParameter(_))
+    ));
+    assert!(matches!(
+        Ball::parse("mass", Ball::default()),
+        Err(ScenarioError::MissingValue(_))
+    ));
+    let parsed = Ball::parse(
+        "mass=5,radius=0.11,speed=8,azimuth=30,height=1.3,target=head",
+        Ball::default(),
+    )
+    .unwrap();
+    assert_eq!(parsed.target, Body::Head);
+}
