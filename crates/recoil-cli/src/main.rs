@@ -9,7 +9,10 @@ use recoil::motion::retarget::{JointMap, RetargetOptions, import};
 use recoil::motion::{Clip, HeadingFrame};
 use recoil::physics::Ball;
 use recoil::physics::simulate::{Scenario, SimulationConfig, simulate, stress};
-use recoil::render::{FilmstripOptions, filmstrip_png};
+use recoil::render::{FilmstripOptions, clip_panels, encode_png, filmstrip_png, render_panels};
+
+/// Panels in `recoil simulate`'s filmstrip.
+const SIMULATION_PANELS: usize = 8;
 use recoil::{Body, Character};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -325,10 +328,22 @@ fn cmd_simulate(
         title: Some(title.clone()),
         ..FilmstripOptions::default()
     };
-    write_file(
-        &out.join("filmstrip.png"),
-        &filmstrip_png(&library.character, &clip, 8, &options)?,
-    )?;
+    // Panels evenly over the clip, the ball drawn where it is; times from the launch.
+    let mut panels = clip_panels(&clip, SIMULATION_PANELS)?;
+    let last = clip.frame_count() - 1;
+    for (k, panel) in panels.iter_mut().enumerate() {
+        let frame = (k * last).div_ceil(SIMULATION_PANELS - 1).min(last);
+        panel.pose = clip.poses()[frame];
+        panel.label = format!("t = {:.2} s", frame as f32 / clip.fps());
+        if let Some(&center) = sim.ball_path.get(frame) {
+            panel.props.push(recoil::character::Shape::Sphere {
+                center,
+                radius: ball.radius,
+            });
+        }
+    }
+    let png = encode_png(&render_panels(&library.character, &panels, &options)?)?;
+    write_file(&out.join("filmstrip.png"), &png)?;
     let impact = sim
         .impact
         .map(|i| json!({"time_s": i.time_s, "body": i.body.name(), "impulse_ns": i.impulse_ns}));

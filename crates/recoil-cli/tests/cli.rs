@@ -422,3 +422,109 @@ fn other_bad_input_is_one_clean_error_line() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn simulate_writes_a_deterministic_track_and_reports_json() {
+    let dir = scratch("simulate");
+    let run = |sub: &str| {
+        let out = dir.join(sub);
+        let v = json_of(&recoil(&[
+            "simulate",
+            "--base",
+            "walk",
+            "--ball",
+            "mass=5,radius=0.11,speed=8,azimuth=30,height=1.3,target=chest",
+            "--seconds",
+            "0.5",
+            "--seed",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]));
+        (v, std::fs::read(out.join("track.bvh")).unwrap())
+    };
+    let (v, track) = run("a");
+    let (_, again) = run("b");
+    assert_eq!(
+        track, again,
+        "same flags and seed, byte-identical track.bvh"
+    );
+    assert_eq!(v["impact"]["body"], "chest");
+    assert!(v["impact"]["impulse_ns"].as_f64().unwrap() > 0.0);
+    assert!(v["track_frames"].as_u64().unwrap() >= 15);
+    assert!(v["max_body_speed"].as_f64().unwrap() > 0.0);
+    assert!(dir.join("a/filmstrip.png").exists());
+    // A ball that cannot arrive is a defined outcome.
+    let miss = json_of(&recoil(&[
+        "simulate",
+        "--ball",
+        "speed=0.5,distance=20,azimuth=180",
+        "--out",
+        dir.join("m").to_str().unwrap(),
+        "--json",
+    ]));
+    assert!(miss["impact"].is_null());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn stress_reports_the_documented_counts() {
+    let v = json_of(&recoil(&[
+        "stress",
+        "--impacts",
+        "6",
+        "--seed",
+        "2",
+        "--json",
+    ]));
+    for key in [
+        "impacts",
+        "hits",
+        "misses",
+        "nan",
+        "explosions",
+        "sunk",
+        "physics_ms_per_sim_s",
+    ] {
+        assert!(!v[key].is_null(), "{key} in {v}");
+    }
+    assert_eq!(v["impacts"], 6);
+    assert_eq!(
+        v["hits"].as_u64().unwrap() + v["misses"].as_u64().unwrap(),
+        6
+    );
+    assert_eq!(
+        (
+            v["nan"].as_u64(),
+            v["explosions"].as_u64(),
+            v["sunk"].as_u64()
+        ),
+        (Some(0), Some(0), Some(0))
+    );
+}
+
+#[test]
+fn bad_simulation_input_is_one_clean_error_line() {
+    let dir = scratch("badsim");
+    let out = dir.to_str().unwrap();
+    for (ball, mentions) in [
+        ("mass=-1", "mass = -1 is out of range (0.01 to 200)"),
+        ("radius=0", "radius"),
+        ("speed=250", "speed"),
+        ("speed=nan", "speed"),
+        ("target=knee", "unknown target body 'knee'"),
+        ("spin=2", "unknown ball parameter 'spin'"),
+        ("mass", "needs a value"),
+        ("mass=heavy", "not a number"),
+    ] {
+        assert_clean_failure(
+            &recoil(&["simulate", "--ball", ball, "--out", out]),
+            mentions,
+        );
+    }
+    assert_clean_failure(&recoil(&["simulate", "--phase=-1", "--out", out]), "phase");
+    assert_clean_failure(&recoil(&["simulate", "--base", "run", "--out", out]), "run");
+    assert_clean_failure(&recoil(&["stress", "--impacts", "many"]), "many");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -6,7 +6,8 @@ use crate::motion::{Clip, Pose, forward_kinematics};
 use ab_glyph::{Font, FontRef, PxScale, ScaleFont};
 use glam::{Quat, Vec3};
 use tiny_skia::{
-    Color, FillRule, LineCap, Paint, PathBuilder, Pixmap, PremultipliedColorU8, Stroke, Transform,
+    Color, FillRule, LineCap, Paint, PathBuilder, Pixmap, PixmapPaint, PremultipliedColorU8,
+    Stroke, Transform,
 };
 
 /// Why a picture could not be made.
@@ -61,8 +62,14 @@ impl Default for FilmstripOptions {
 pub struct Panel {
     pub pose: Pose,
     pub label: String,
+    /// Other objects in the scene (a ball), as shapes in world coordinates.
+    pub props: Vec<Shape>,
 }
 
+/// Background colour.
+fn background() -> Color {
+    Color::from_rgba8(250, 250, 247, 255)
+}
 /// Height of the title band, pixels.
 const TITLE_BAND: f32 = 28.0;
 /// Ground line position from the panel bottom, pixels.
@@ -94,6 +101,7 @@ pub fn clip_panels(clip: &Clip, frames: usize) -> Result<Vec<Panel>, RenderError
             Panel {
                 pose: clip.sample(t),
                 label: format!("t = {t:.2} s"),
+                props: Vec::new(),
             }
         })
         .collect())
@@ -145,7 +153,7 @@ pub fn render_panels(
     let mut pixmap = Pixmap::new(width, height)
         .filter(|_| options.panel_width >= 32 && options.panel_height >= 32 && width <= 16384)
         .ok_or(RenderError::Size(width, height))?;
-    pixmap.fill(Color::from_rgba8(250, 250, 247, 255));
+    pixmap.fill(background());
     let font = FontRef::try_from_slice(dejavu::sans::regular())
         .map_err(|e| RenderError::Encode(e.to_string()))?;
 
@@ -160,7 +168,10 @@ pub fn render_panels(
     let up = toward_viewer.cross(right);
 
     for (k, panel) in panels.iter().enumerate() {
-        let x0 = (k as u32 * options.panel_width) as f32;
+        // Each panel draws into its own cell, so nothing spills into its neighbours.
+        let mut cell = Pixmap::new(options.panel_width, options.panel_height)
+            .ok_or(RenderError::Size(options.panel_width, options.panel_height))?;
+        cell.fill(background());
         let root = panel.pose.root_position;
         let camera = Camera {
             right,
@@ -168,33 +179,46 @@ pub fn render_panels(
             toward_viewer,
             centre: Vec3::new(root.x, 0.0, root.z),
             origin: (
-                x0 + options.panel_width as f32 * 0.5,
-                band + options.panel_height as f32 - GROUND_MARGIN,
+                options.panel_width as f32 * 0.5,
+                options.panel_height as f32 - GROUND_MARGIN,
             ),
             ppm: options.pixels_per_metre,
         };
+        draw_grid(&mut cell, &camera, options.grid_spacing);
+        draw_scene(&mut cell, &camera, character, panel);
+        let w = text_width(&font, &panel.label, LABEL_PX);
+        let label_at = (
+            (options.panel_width as f32 - w) * 0.5,
+            options.panel_height as f32 - 12.0,
+        );
+        draw_text(
+            &mut cell,
+            &font,
+            &panel.label,
+            label_at.0,
+            label_at.1,
+            LABEL_PX,
+            [40, 40, 40],
+        );
+        let x0 = k as u32 * options.panel_width;
+        pixmap.draw_pixmap(
+            x0 as i32,
+            band as i32,
+            cell.as_ref(),
+            &PixmapPaint::default(),
+            Transform::identity(),
+            None,
+        );
         if k > 0 {
+            let x = x0 as f32;
             line(
                 &mut pixmap,
-                (x0, band),
-                (x0, height as f32),
+                (x, band),
+                (x, height as f32),
                 1.0,
                 Color::from_rgba8(200, 200, 195, 255),
             );
         }
-        draw_grid(&mut pixmap, &camera, options.grid_spacing);
-        draw_character(&mut pixmap, &camera, character, &panel.pose);
-        let label_y = band + options.panel_height as f32 - 12.0;
-        let w = text_width(&font, &panel.label, LABEL_PX);
-        draw_text(
-            &mut pixmap,
-            &font,
-            &panel.label,
-            x0 + (options.panel_width as f32 - w) * 0.5,
-            label_y,
-            LABEL_PX,
-            [40, 40, 40],
-        );
     }
     if let Some(title) = &options.title {
         draw_text(
@@ -296,7 +320,12 @@ fn shade(rgb: [f32; 3], k: f32) -> Color {
     Color::from_rgba8(c(rgb[0]), c(rgb[1]), c(rgb[2]), 255)
 }
 
-fn draw_character(pixmap: &mut Pixmap, camera: &Camera, character: &Character, pose: &Pose) {
+/// Colour of props (a ball).
+const PROP_COLOUR: [f32; 3] = [0.35, 0.33, 0.32];
+
+/// Draws the character and the panel's props back to front.
+fn draw_scene(pixmap: &mut Pixmap, camera: &Camera, character: &Character, panel: &Panel) {
+    let pose = &panel.pose;
     let transforms = forward_kinematics(character, pose);
     // Shadow on the ground under the centre of the pelvis.
     let (sx, sy) = camera.project(Vec3::new(pose.root_position.x, 0.0, pose.root_position.z));
@@ -312,27 +341,33 @@ fn draw_character(pixmap: &mut Pixmap, camera: &Camera, character: &Character, p
             None,
         );
     }
-    let mut order: Vec<(f32, Body)> = Body::ALL
+    // (depth, shape, body frame, colour) of everything, drawn far to near.
+    let mut items: Vec<(f32, &Shape, Vec3, Quat, [f32; 3])> = Body::ALL
         .iter()
         .map(|&b| {
             let t = transforms[b.index()];
+            let shape = &character.shapes[b.index()];
             (
-                camera.depth(t.transform_point(character.shapes[b.index()].centroid())),
-                b,
+                camera.depth(t.transform_point(shape.centroid())),
+                shape,
+                t.position,
+                t.rotation,
+                body_colour(b),
             )
         })
+        .chain(panel.props.iter().map(|p| {
+            (
+                camera.depth(p.centroid()),
+                p,
+                Vec3::ZERO,
+                Quat::IDENTITY,
+                PROP_COLOUR,
+            )
+        }))
         .collect();
-    order.sort_by(|a, b| a.0.total_cmp(&b.0));
-    for (_, body) in order {
-        let t = transforms[body.index()];
-        draw_shape(
-            pixmap,
-            camera,
-            &character.shapes[body.index()],
-            t.position,
-            t.rotation,
-            body_colour(body),
-        );
+    items.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (_, shape, position, rotation, rgb) in items {
+        draw_shape(pixmap, camera, shape, position, rotation, rgb);
     }
 }
 

@@ -6,7 +6,9 @@ use crate::character::{BODY_COUNT, Body, Character};
 use crate::library::{BaseKind, Library};
 use crate::motion::{Clip, ClipError, HeadingFrame, Pose, forward_kinematics};
 use crate::physics::controller::{Controller, ControllerConfig};
-use crate::physics::impact::{Ball, ScenarioError, ball_contact, ball_will_hit, spawn_ball};
+use crate::physics::impact::{
+    Ball, BallHandle, ScenarioError, ball_contact, ball_will_hit, spawn_ball,
+};
 use crate::physics::ragdoll::{PhysicsConfig, World};
 use crate::physics::track::{Track, TrackFrame};
 use rand::{RngExt, SeedableRng};
@@ -92,6 +94,8 @@ pub struct Simulation {
     pub impact: Option<ImpactInfo>,
     /// The base motion from launch to contact (or to the end of the wait, on a miss).
     pub before: Vec<Pose>,
+    /// The ball's centre at each frame of [`Simulation::clip`] (world, m).
+    pub ball_path: Vec<glam::Vec3>,
     pub track: Track,
     pub health: Health,
     /// Physics steps taken and the seconds of simulated time they cover.
@@ -100,6 +104,13 @@ pub struct Simulation {
 }
 
 impl Simulation {
+    /// Appends a track frame and where the ball is.
+    fn push_frame(&mut self, frame: TrackFrame, world: &World, ball: &BallHandle) {
+        self.track.frames.push(frame);
+        self.ball_path
+            .push(world.state.bodies[ball.body].translation());
+    }
+
     /// The mocap before contact followed by the simulated motion after, as one clip.
     pub fn clip(&self, name: &str) -> Result<Clip, ClipError> {
         let poses = self
@@ -185,6 +196,7 @@ pub fn simulate(
         scenario: *scenario,
         impact: None,
         before: vec![start_pose],
+        ball_path: vec![start],
         track: Track {
             fps: base.fps(),
             ..Track::default()
@@ -209,9 +221,7 @@ pub fn simulate(
                 controller.set_targets(&mut world, &pose, None);
                 contact_at = Some(now);
                 cast_body = Some(body);
-                sim.track
-                    .frames
-                    .push(TrackFrame::record(&world, c, 0.0, 0.0));
+                sim.push_frame(TrackFrame::record(&world, c, 0.0, 0.0), &world, &ball);
                 if config.snapshots {
                     sim.track.snapshots.push(world.snapshot());
                 }
@@ -224,6 +234,8 @@ pub fn simulate(
                 let next_frame = scenario.phase + sim.before.len() as f32 * frame_dt;
                 if clip_time + 0.5 * dt >= next_frame {
                     sim.before.push(base.sample(next_frame));
+                    sim.ball_path
+                        .push(world.state.bodies[ball.body].translation());
                 }
             }
         }
@@ -244,9 +256,11 @@ pub fn simulate(
         let since = world.state.time - t0;
         let next = sim.track.frames.len() as f32 * frame_dt;
         if since + 0.5 * dt >= next {
-            sim.track
-                .frames
-                .push(TrackFrame::record(&world, c, next, frame_impulse));
+            sim.push_frame(
+                TrackFrame::record(&world, c, next, frame_impulse),
+                &world,
+                &ball,
+            );
             frame_impulse = 0.0;
             if config.snapshots {
                 sim.track.snapshots.push(world.snapshot());
