@@ -7,8 +7,8 @@ use recoil::library::{BaseKind, Library, Motion};
 use recoil::motion::bvh::{Bvh, write_clip};
 use recoil::motion::retarget::{JointMap, RetargetOptions, import};
 use recoil::motion::{Clip, HeadingFrame};
-use recoil::physics::Ball;
 use recoil::physics::simulate::{Scenario, SimulationConfig, simulate, stress};
+use recoil::physics::{Ball, Impact, Opponent};
 use recoil::render::{FilmstripOptions, clip_panels, encode_png, filmstrip_png, render_panels};
 
 /// Panels in `recoil simulate`'s filmstrip.
@@ -109,6 +109,10 @@ enum Command {
         /// Seconds into the base motion at launch (default: drawn from --seed).
         #[arg(long)]
         phase: Option<f32>,
+        /// Instead of a ball, an opponent in front of the character throws the library's punch
+        /// at its chest.
+        #[arg(long, conflicts_with = "ball")]
+        opponent: bool,
         /// Seconds simulated after contact.
         #[arg(long, default_value_t = recoil::physics::simulate::DEFAULT_SECONDS_AFTER_CONTACT)]
         seconds: f32,
@@ -232,20 +236,28 @@ fn run(cli: Cli) -> Result<()> {
             base,
             ball,
             phase,
+            opponent,
             seconds,
             seed,
             out,
             json,
-        } => cmd_simulate(
-            &library,
-            base.into(),
-            &ball,
-            phase,
-            seconds,
-            seed,
-            &out,
-            json,
-        ),
+        } => {
+            let impact = if opponent {
+                Impact::Opponent(Opponent::default())
+            } else {
+                Impact::Ball(Ball::parse(&ball, Ball::default())?)
+            };
+            cmd_simulate(
+                &library,
+                base.into(),
+                impact,
+                phase,
+                seconds,
+                seed,
+                &out,
+                json,
+            )
+        }
         Command::Stress {
             impacts,
             seed,
@@ -292,17 +304,20 @@ fn run(cli: Cli) -> Result<()> {
 fn cmd_simulate(
     library: &Library,
     base: BaseKind,
-    ball: &str,
+    impact: Impact,
     phase: Option<f32>,
     seconds: f32,
     seed: u64,
     out: &Path,
     json: bool,
 ) -> Result<()> {
-    let ball = Ball::parse(ball, Ball::default())?;
     let phase =
         phase.unwrap_or_else(|| recoil::physics::simulate::random_phase(library, base, seed));
-    let scenario = Scenario { base, phase, ball };
+    let scenario = Scenario {
+        base,
+        phase,
+        impact,
+    };
     let config = SimulationConfig {
         seconds,
         ..SimulationConfig::default()
@@ -314,15 +329,17 @@ fn cmd_simulate(
         &out.join("track.bvh"),
         write_clip(&clip, &library.character).as_bytes(),
     )?;
+    let striker = match impact {
+        Impact::Ball(ball) => format!("{:.0} kg ball at {:.1} m/s", ball.mass, ball.speed),
+        Impact::Opponent(_) => "the opponent's punch".to_string(),
+    };
     let title = match sim.impact {
         Some(i) => format!(
-            "{:.0} kg ball at {:.1} m/s hits the {} ({:.0} N·s)",
-            ball.mass,
-            ball.speed,
+            "{striker} hits the {} ({:.0} N·s)",
             i.body.name(),
             i.impulse_ns
         ),
-        None => format!("{:.0} kg ball at {:.1} m/s misses", ball.mass, ball.speed),
+        None => format!("{striker} misses"),
     };
     let options = FilmstripOptions {
         title: Some(title.clone()),
@@ -335,12 +352,7 @@ fn cmd_simulate(
         let frame = (k * last).div_ceil(SIMULATION_PANELS - 1).min(last);
         panel.pose = clip.poses()[frame];
         panel.label = format!("t = {:.2} s", frame as f32 / clip.fps());
-        if let Some(&center) = sim.ball_path.get(frame) {
-            panel.props.push(recoil::character::Shape::Sphere {
-                center,
-                radius: ball.radius,
-            });
-        }
+        panel.props = sim.striker_path.get(frame).cloned().unwrap_or_default();
     }
     let png = encode_png(&render_panels(&library.character, &panels, &options)?)?;
     write_file(&out.join("filmstrip.png"), &png)?;

@@ -6,7 +6,7 @@ use recoil::physics::impact::ScenarioError;
 use recoil::physics::simulate::{
     Scenario, SimulationConfig, SimulationError, random_scenario, simulate,
 };
-use recoil::physics::{Ball, Controller, ControllerConfig, PhysicsConfig, World};
+use recoil::physics::{Ball, Controller, ControllerConfig, Impact, Opponent, PhysicsConfig, World};
 use recoil::{Body, Library};
 use std::sync::OnceLock;
 
@@ -19,7 +19,7 @@ fn scenario(base: BaseKind, ball: Ball) -> Scenario {
     Scenario {
         base,
         phase: 0.3,
-        ball,
+        impact: Impact::Ball(ball),
     }
 }
 
@@ -291,4 +291,42 @@ fn bad_scenarios_are_typed_errors_with_ranges() {
     )
     .unwrap();
     assert_eq!(parsed.target, Body::Head);
+}
+
+#[test]
+fn an_opponents_punch_lands_on_the_chest() {
+    let lib = library();
+    let punch = Scenario {
+        base: BaseKind::Walk,
+        phase: 0.2,
+        impact: Impact::Opponent(Opponent::default()),
+    };
+    let config = SimulationConfig::default();
+    let sim = simulate(lib, &punch, &config).unwrap();
+    let impact = sim.impact.expect("the punch lands");
+    assert_eq!(impact.body, Body::Chest);
+    assert!(impact.impulse_ns > 5.0, "impulse {}", impact.impulse_ns);
+    // Around the punch's full extension (~1.1 s into the clip).
+    assert!(
+        (0.8..1.5).contains(&impact.time_s),
+        "lands at {} s",
+        impact.time_s
+    );
+    assert!(
+        !sim.health.nan && !sim.health.explosion && !sim.health.sunk,
+        "{:?}",
+        sim.health
+    );
+    assert_eq!(
+        simulate(lib, &punch, &config).unwrap().track.bit_hash(),
+        sim.track.bit_hash()
+    );
+    let bad = Scenario {
+        impact: Impact::Opponent(Opponent {
+            depth: f32::NAN,
+            ..Opponent::default()
+        }),
+        ..punch
+    };
+    assert!(simulate(lib, &bad, &config).is_err());
 }

@@ -113,7 +113,7 @@ fn pose3(position: Vec3, rotation: Quat) -> rapier3d::math::Pose {
 }
 
 /// The collider of a character shape in its body's frame.
-fn shape_collider(shape: &Shape) -> ColliderBuilder {
+pub(crate) fn shape_collider(shape: &Shape) -> ColliderBuilder {
     match *shape {
         Shape::Capsule { a, b, radius } => ColliderBuilder::capsule_from_endpoints(a, b, radius),
         Shape::Cuboid {

@@ -1,26 +1,50 @@
-//! One impact, simulated: the character plays its base motion kinematically, the ball flies,
+//! One impact, simulated: the character plays its base motion kinematically, the ball flies
+//! (or the opponent punches),
 //! the ragdoll turns dynamic one step before contact (from the mocap pose and its velocities),
 //! and the first pass runs with low "ragdoll-like" gains holding the pose at contact.
 
-use crate::character::{BODY_COUNT, Body, Character};
+use crate::character::{BODY_COUNT, Body, Character, Shape};
 use crate::library::{BaseKind, Library};
+use crate::motion::heading::heading_yaw;
 use crate::motion::{Clip, ClipError, HeadingFrame, Pose, forward_kinematics};
 use crate::physics::controller::{Controller, ControllerConfig};
 use crate::physics::impact::{
     Ball, BallHandle, ScenarioError, ball_contact, ball_will_hit, spawn_ball,
 };
+use crate::physics::opponent::{Opponent, OpponentRig};
 use crate::physics::ragdoll::{PhysicsConfig, World};
 use crate::physics::track::{Track, TrackFrame};
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
-/// What happens: a base motion, the time into it at which the ball is launched, the ball.
+/// What hits the character.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Impact {
+    /// A thrown ball.
+    Ball(Ball),
+    /// An opponent playing the library's punch clip.
+    Opponent(Opponent),
+}
+
+impl Impact {
+    /// The body aimed at.
+    pub fn target(&self) -> Body {
+        match self {
+            Impact::Ball(b) => b.target,
+            Impact::Opponent(o) => o.target,
+        }
+    }
+}
+
+/// What happens: a base motion, the time into it at which the impact starts (the ball's
+/// launch, the opponent's first frame), the impact.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Scenario {
     pub base: BaseKind,
-    /// Seconds into the base motion at launch.
+    /// Seconds into the base motion at the start.
     pub phase: f32,
-    pub ball: Ball,
+    pub impact: Impact,
 }
 
 /// How a scenario is simulated.
@@ -94,8 +118,9 @@ pub struct Simulation {
     pub impact: Option<ImpactInfo>,
     /// The base motion from launch to contact (or to the end of the wait, on a miss).
     pub before: Vec<Pose>,
-    /// The ball's centre at each frame of [`Simulation::clip`] (world, m).
-    pub ball_path: Vec<glam::Vec3>,
+    /// The striker's shapes (the ball, the opponent's arms) in world coordinates at each frame
+    /// of [`Simulation::clip`], for pictures.
+    pub striker_path: Vec<Vec<Shape>>,
     pub track: Track,
     pub health: Health,
     /// Physics steps taken and the seconds of simulated time they cover.
@@ -104,11 +129,16 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// Appends a track frame and where the ball is.
-    fn push_frame(&mut self, frame: TrackFrame, world: &World, ball: &BallHandle) {
+    /// Appends a track frame and where the striker is.
+    fn push_frame(
+        &mut self,
+        frame: TrackFrame,
+        world: &World,
+        striker: &Striker,
+        character: &Character,
+    ) {
         self.track.frames.push(frame);
-        self.ball_path
-            .push(world.state.bodies[ball.body].translation());
+        self.striker_path.push(striker.shapes(world, character));
     }
 
     /// The mocap before contact followed by the simulated motion after, as one clip.
@@ -130,6 +160,8 @@ pub enum SimulationError {
     Scenario(#[from] ScenarioError),
     #[error("the library has no {0:?} base motion")]
     NoBaseMotion(BaseKind),
+    #[error("the library has no opponent motion (a punch) for opponent impacts")]
+    NoOpponentMotion,
 }
 
 /// Checks a scenario and configuration before simulating.
@@ -138,7 +170,10 @@ fn validate(
     config: &SimulationConfig,
     base: &Clip,
 ) -> Result<(), ScenarioError> {
-    scenario.ball.validate()?;
+    match &scenario.impact {
+        Impact::Ball(b) => b.validate()?,
+        Impact::Opponent(o) => o.validate()?,
+    }
     let range = |field, value: f32, min: f32, max: f32| {
         if !value.is_finite() {
             Err(ScenarioError::NotFinite { field, value })
@@ -174,21 +209,39 @@ pub fn simulate(
     let start_pose = base.sample(clip_time);
     let mut world = World::new(c, &start_pose, config.physics.clone());
     let dt = world.dt();
-    let heading = HeadingFrame::from_root(start_pose.root_position, start_pose.rotations[0]);
-    let target = scenario.ball.target.index();
+    let target = scenario.impact.target().index();
     let target_at = |t: f32| {
         let pose = base.sample(scenario.phase + t);
-        let mut p = forward_kinematics(c, &pose)[target]
-            .transform_point(c.mass_properties[target].center_of_mass);
-        // A ball cannot fly lower than its radius: aim feet-high targets just above the floor.
-        p.y = p.y.max(scenario.ball.radius * AIM_ABOVE_GROUND_RADII);
-        p
+        forward_kinematics(c, &pose)[target]
+            .transform_point(c.mass_properties[target].center_of_mass)
     };
-    let (start, velocity, flight) =
-        scenario
-            .ball
-            .launch(&heading, config.physics.gravity, target_at);
-    let ball = spawn_ball(&mut world, &scenario.ball, start, velocity);
+    let striker = match &scenario.impact {
+        Impact::Ball(ball) => {
+            let heading =
+                HeadingFrame::from_root(start_pose.root_position, start_pose.rotations[0]);
+            // A ball cannot fly lower than its radius: aim feet-high targets just above the floor.
+            let aim = |t: f32| {
+                let mut p = target_at(t);
+                p.y = p.y.max(ball.radius * AIM_ABOVE_GROUND_RADII);
+                p
+            };
+            let (start, velocity, flight) = ball.launch(&heading, config.physics.gravity, aim);
+            Striker::Ball(
+                spawn_ball(&mut world, ball, start, velocity),
+                flight + MISS_GRACE_S,
+            )
+        }
+        Impact::Opponent(opponent) => {
+            let punch = &library
+                .opponent_motions
+                .first()
+                .ok_or(SimulationError::NoOpponentMotion)?
+                .clip;
+            let heading_at = |t: f32| heading_yaw(base.sample(scenario.phase + t).rotations[0]);
+            let rig = OpponentRig::spawn(&mut world, c, punch, opponent, target_at, heading_at);
+            Striker::Opponent(Box::new(rig), punch.duration())
+        }
+    };
     let controller = Controller::new(c, &config.gains);
 
     let frame_dt = 1.0 / base.fps();
@@ -196,7 +249,7 @@ pub fn simulate(
         scenario: *scenario,
         impact: None,
         before: vec![start_pose],
-        ball_path: vec![start],
+        striker_path: vec![striker.shapes(&world, c)],
         track: Track {
             fps: base.fps(),
             ..Track::default()
@@ -215,17 +268,17 @@ pub fn simulate(
     loop {
         let now = world.state.time;
         if contact_at.is_none() {
-            if let Some(body) = ball_will_hit(&world, &ball, CONTACT_LOOKAHEAD_STEPS * dt) {
+            if let Some(body) = striker.will_hit(&world, c, now, CONTACT_LOOKAHEAD_STEPS * dt) {
                 let pose = base.sample(clip_time);
                 world.make_dynamic(c, &pose, &base.body_velocities(c, clip_time));
                 controller.set_targets(&mut world, &pose, None);
                 contact_at = Some(now);
                 cast_body = Some(body);
-                sim.push_frame(TrackFrame::record(&world, c, 0.0, 0.0), &world, &ball);
+                sim.push_frame(TrackFrame::record(&world, c, 0.0, 0.0), &world, &striker, c);
                 if config.snapshots {
                     sim.track.snapshots.push(world.snapshot());
                 }
-            } else if now > flight + MISS_GRACE_S {
+            } else if now > striker.deadline() {
                 break;
             } else {
                 clip_time += dt;
@@ -234,15 +287,15 @@ pub fn simulate(
                 let next_frame = scenario.phase + sim.before.len() as f32 * frame_dt;
                 if clip_time + 0.5 * dt >= next_frame {
                     sim.before.push(base.sample(next_frame));
-                    sim.ball_path
-                        .push(world.state.bodies[ball.body].translation());
+                    sim.striker_path.push(striker.shapes(&world, c));
                 }
             }
         }
+        striker.advance(&mut world, c, now + dt);
         world.step();
         sim.steps += 1;
         let Some(t0) = contact_at else { continue };
-        let (impulse, body) = ball_contact(&world, &ball);
+        let (impulse, body) = striker.contact(&world);
         impulse_total += impulse;
         frame_impulse += impulse;
         if body.is_some() && sim.impact.is_none() {
@@ -259,7 +312,8 @@ pub fn simulate(
             sim.push_frame(
                 TrackFrame::record(&world, c, next, frame_impulse),
                 &world,
-                &ball,
+                &striker,
+                c,
             );
             frame_impulse = 0.0;
             if config.snapshots {
@@ -285,6 +339,59 @@ pub fn simulate(
         });
     }
     Ok(sim)
+}
+
+/// The thing that hits, in a world.
+enum Striker {
+    /// The ball and the time after which it has missed.
+    Ball(BallHandle, f32),
+    /// The opponent and the end of its clip.
+    Opponent(Box<OpponentRig>, f32),
+}
+
+impl Striker {
+    /// Time after which a striker that has not touched the character has missed, s.
+    fn deadline(&self) -> f32 {
+        match self {
+            Striker::Ball(_, t) | Striker::Opponent(_, t) => *t,
+        }
+    }
+
+    /// Moves kinematic strikers to where they are at time `t` (the ball flies by itself).
+    fn advance(&self, world: &mut World, character: &Character, t: f32) {
+        if let Striker::Opponent(rig, _) = self {
+            rig.advance(world, character, t);
+        }
+    }
+
+    /// The ragdoll body it will touch within `horizon` seconds from time `t`.
+    fn will_hit(&self, world: &World, character: &Character, t: f32, horizon: f32) -> Option<Body> {
+        match self {
+            Striker::Ball(ball, _) => ball_will_hit(world, ball, horizon),
+            Striker::Opponent(rig, _) => rig.will_hit(world, character, t, horizon),
+        }
+    }
+
+    /// Contact impulse with the ragdoll in the last step, and the body most pushed.
+    fn contact(&self, world: &World) -> (f32, Option<Body>) {
+        match self {
+            Striker::Ball(ball, _) => ball_contact(world, ball),
+            Striker::Opponent(rig, _) => rig.contact(world),
+        }
+    }
+
+    /// Its shapes in world coordinates now.
+    fn shapes(&self, world: &World, character: &Character) -> Vec<Shape> {
+        match self {
+            Striker::Ball(ball, _) => {
+                vec![Shape::Sphere {
+                    center: world.state.bodies[ball.body].translation(),
+                    radius: ball.radius,
+                }]
+            }
+            Striker::Opponent(rig, _) => rig.shapes(world, character),
+        }
+    }
 }
 
 /// Updates `health` from the world now.
@@ -374,7 +481,11 @@ pub fn random_scenario(library: &Library, seed: u64, index: u64) -> Scenario {
         launch_distance: launch_distance_for(speed),
         target: Body::ALL[rng.random_range(0..BODY_COUNT)],
     };
-    Scenario { base, phase, ball }
+    Scenario {
+        base,
+        phase,
+        impact: Impact::Ball(ball),
+    }
 }
 
 /// Counts over many random impacts ([`stress`]).
