@@ -73,7 +73,7 @@ impl Default for PhysicsConfig {
 }
 
 /// Everything rapier simulates, cloneable as a snapshot (rapier's sets are `Clone`). The
-/// pipeline itself is scratch space and lives in [`World::pipeline`], outside the snapshot.
+/// pipeline itself is scratch space and lives in the [`World`], outside the snapshot.
 #[derive(Clone)]
 pub struct WorldState {
     pub bodies: RigidBodySet,
