@@ -38,6 +38,8 @@ pub struct PhysicsConfig {
     pub solver_iterations: usize,
     /// Inner PGS iterations per solver iteration (rapier's `num_internal_pgs_iterations`).
     pub internal_pgs_iterations: usize,
+    /// Warm-start joint impulses from the previous step (rapier's `warmstart_joints`).
+    pub warmstart_joints: bool,
 }
 
 /// Default physics rate, Hz.
@@ -68,6 +70,7 @@ impl Default for PhysicsConfig {
             body_restitution: DEFAULT_BODY_RESTITUTION,
             solver_iterations: DEFAULT_SOLVER_ITERATIONS,
             internal_pgs_iterations: DEFAULT_INTERNAL_PGS_ITERATIONS,
+            warmstart_joints: false,
         }
     }
 }
@@ -155,6 +158,7 @@ impl World {
             dt: 1.0 / config.rate_hz,
             num_solver_iterations: config.solver_iterations,
             num_internal_pgs_iterations: config.internal_pgs_iterations,
+            warmstart_joints: config.warmstart_joints,
             ..IntegrationParameters::default()
         };
         World {
