@@ -69,6 +69,8 @@ pub const CONTACT_LOOKAHEAD_STEPS: f32 = 2.0;
 /// The lowest aim point, in ball radii above the ground (a foot's centre sits lower than most
 /// balls' radius).
 pub const AIM_ABOVE_GROUND_RADII: f32 = 1.05;
+/// The hit itself: contact impulse summed over this long after contact, s.
+pub const IMPACT_WINDOW_S: f32 = 0.1;
 /// "Explosion": a ragdoll body faster than this, m/s.
 pub const EXPLOSION_SPEED: f32 = 30.0;
 /// "Explosion": a joint pulled apart further than this, m.
@@ -93,7 +95,8 @@ pub struct ImpactInfo {
     /// Seconds after launch.
     pub time_s: f32,
     pub body: Body,
-    /// Total contact impulse ball ↔ character, N·s.
+    /// Contact impulse striker ↔ character over the first [`IMPACT_WINDOW_S`] after contact,
+    /// N·s (later contact — a ball resting on a fallen body — is in the track's frames).
     pub impulse_ns: f32,
 }
 
@@ -296,7 +299,9 @@ pub fn simulate(
         sim.steps += 1;
         let Some(t0) = contact_at else { continue };
         let (impulse, body) = striker.contact(&world);
-        impulse_total += impulse;
+        if world.state.time - t0 <= IMPACT_WINDOW_S {
+            impulse_total += impulse;
+        }
         frame_impulse += impulse;
         if body.is_some() && sim.impact.is_none() {
             sim.impact = Some(ImpactInfo {
