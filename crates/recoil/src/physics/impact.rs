@@ -1,7 +1,7 @@
 //! Impacts: a thrown ball aimed (ballistically, gravity on) at a body of the character, and the
 //! one-step look-ahead that makes the ragdoll dynamic just before contact.
 
-use crate::character::{BODY_COUNT, Body};
+use crate::character::Body;
 use crate::motion::HeadingFrame;
 use crate::physics::ragdoll::{GROUP_GROUND, GROUP_RAGDOLL, GROUP_STRIKER, World};
 use glam::Vec3;
@@ -275,18 +275,22 @@ pub fn body_of_collider(world: &World, collider: ColliderHandle) -> Option<Body>
 /// Total contact impulse (N·s) the ball exchanged with the ragdoll in the last step, and the
 /// body with the largest share.
 pub fn ball_contact(world: &World, ball: &BallHandle) -> (f32, Option<Body>) {
+    strike_contact(world, &[ball.collider])
+}
+
+/// Total contact impulse (N·s) between `strikers` and the ragdoll in the last step, and the
+/// ragdoll body with the largest share.
+pub fn strike_contact(world: &World, strikers: &[ColliderHandle]) -> (f32, Option<Body>) {
     let mut total = 0.0;
     let mut best = (0.0f32, None);
-    for i in 0..BODY_COUNT {
-        if let Some(pair) = world
-            .state
-            .narrow_phase
-            .contact_pair(ball.collider, world.ragdoll.colliders[i])
-        {
-            let impulse = pair.total_impulse_magnitude();
-            total += impulse;
-            if impulse > best.0 {
-                best = (impulse, Body::from_index(i));
+    for striker in strikers {
+        for (i, body) in world.ragdoll.colliders.iter().enumerate() {
+            if let Some(pair) = world.state.narrow_phase.contact_pair(*striker, *body) {
+                let impulse = pair.total_impulse_magnitude();
+                total += impulse;
+                if impulse > best.0 {
+                    best = (impulse, Body::from_index(i));
+                }
             }
         }
     }

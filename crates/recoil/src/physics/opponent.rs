@@ -5,7 +5,7 @@
 use crate::character::{Body, Character, Shape};
 use crate::motion::heading::heading_yaw;
 use crate::motion::{BodyTransform, Clip, Pose, forward_kinematics};
-use crate::physics::impact::{ScenarioError, body_of_collider};
+use crate::physics::impact::{ScenarioError, body_of_collider, strike_contact};
 use crate::physics::ragdoll::{GROUP_RAGDOLL, GROUP_STRIKER, World, shape_collider};
 use glam::{Quat, Vec3};
 use rapier3d::parry::query::ShapeCastOptions;
@@ -227,20 +227,8 @@ impl OpponentRig {
     /// Total contact impulse (N·s) between the arms and the ragdoll in the last step, and the
     /// body with the largest share.
     pub fn contact(&self, world: &World) -> (f32, Option<Body>) {
-        let mut total = 0.0;
-        let mut best = (0.0f32, None);
-        for (_, _, c) in &self.bodies {
-            for (i, rc) in world.ragdoll.colliders.iter().enumerate() {
-                if let Some(pair) = world.state.narrow_phase.contact_pair(*c, *rc) {
-                    let impulse = pair.total_impulse_magnitude();
-                    total += impulse;
-                    if impulse > best.0 {
-                        best = (impulse, Body::from_index(i));
-                    }
-                }
-            }
-        }
-        (total, best.1)
+        let colliders: Vec<ColliderHandle> = self.bodies.iter().map(|(_, _, c)| *c).collect();
+        strike_contact(world, &colliders)
     }
 
     /// The arms' shapes in world coordinates now (capsules; for pictures).
