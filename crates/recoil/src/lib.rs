@@ -42,6 +42,7 @@ pub mod library;
 pub mod motion;
 pub mod physics;
 pub mod render;
+pub mod response;
 
 pub use character::{BODY_COUNT, Body, Character};
 pub use error::Error;

@@ -1,0 +1,374 @@
+//! Time alignment between a simulation track S and a reaction clip M (DESIGN step 5).
+//!
+//! The window error
+//! D(fs, fm) = Σ_{i<W} w_i Σ_b ( w_p,b ‖p_b(S, fs+i) − p_b(M', fm+i)‖ + w_θ,b ∠(θ_b(S, fs+i), θ_b(M', fm+i)) )
+//! where M' is M moved on the ground plane and turned about +Y so that its root at fm lies on
+//! the simulation's root at fs, facing the same way. Frames may be fractional: body data is
+//! interpolated between frames (positions linearly, rotations by slerp).
+//!
+//! - [`exhaustive`]: every fs × fm (the Zordan et al. 2005 search and the offline labeller).
+//! - [`optimised`]: the paper's §4.2 — a sparse grid visited with fs early first, cut when a
+//!   row brings no improvement, then BFGS on continuous (fs, fm) from the best grid points.
+
+use crate::character::{BODY_COUNT, Character};
+use crate::motion::heading::heading_yaw;
+use crate::motion::pose::rotation_angle_between;
+use crate::motion::{Pose, forward_kinematics};
+use crate::response::bfgs::{BfgsConfig, minimize};
+use glam::{Quat, Vec3};
+use serde::Serialize;
+
+/// Why an alignment cannot be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AlignError {
+    #[error("{what} has {frames} frames, fewer than the {window}-frame window")]
+    TooShort {
+        what: String,
+        frames: usize,
+        window: usize,
+    },
+    #[error("{what} holds a non-finite value at frame {frame}")]
+    NonFinite { what: String, frame: usize },
+    #[error("the window must be at least 1 frame and the weights as many as its frames ({0})")]
+    BadWindow(String),
+    #[error("there is nothing to align with: no clips")]
+    NoClips,
+}
+
+/// Weights of the window error, documented defaults below.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WindowConfig {
+    /// Window length W, frames.
+    pub window: usize,
+    /// Weight of each window frame i < W (dimensionless).
+    pub frame_weights: Vec<f32>,
+    /// Weight of each body's position error, per metre.
+    pub position_weights: [f32; BODY_COUNT],
+    /// Weight of each body's orientation error, per radian.
+    pub angle_weights: [f32; BODY_COUNT],
+}
+
+/// Default window, frames: 1/3 s at 30 fps, the span of a transition.
+pub const DEFAULT_WINDOW: usize = 10;
+/// Default position weight, per metre, every body alike.
+pub const DEFAULT_POSITION_WEIGHT: f32 = 1.0;
+/// Default orientation weight, per radian: 0.2 m of position error counts as much as one
+/// radian of turn, so a body 20 cm off and one turned 57° weigh the same.
+pub const DEFAULT_ANGLE_WEIGHT: f32 = 0.2;
+
+impl Default for WindowConfig {
+    /// W = 10 frames, uniform frame weights 1/W, every body weighted alike.
+    fn default() -> Self {
+        WindowConfig {
+            window: DEFAULT_WINDOW,
+            frame_weights: vec![1.0 / DEFAULT_WINDOW as f32; DEFAULT_WINDOW],
+            position_weights: [DEFAULT_POSITION_WEIGHT; BODY_COUNT],
+            angle_weights: [DEFAULT_ANGLE_WEIGHT; BODY_COUNT],
+        }
+    }
+}
+
+impl WindowConfig {
+    fn validate(&self) -> Result<(), AlignError> {
+        if self.window == 0 || self.frame_weights.len() != self.window {
+            return Err(AlignError::BadWindow(format!(
+                "window {}, {} weights",
+                self.window,
+                self.frame_weights.len()
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Per-frame body data of a motion, precomputed once (struct of arrays: frame-major
+/// `BODY_COUNT` entries per frame): world positions (metres) and rotations of every body, and
+/// the root's ground-plane position and heading yaw.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MotionFeatures {
+    pub name: String,
+    positions: Vec<Vec3>,
+    rotations: Vec<Quat>,
+    root: Vec<Vec3>,
+    yaw: Vec<f32>,
+}
+
+impl MotionFeatures {
+    /// Body data of `poses` on `character`.
+    pub fn new(
+        name: &str,
+        character: &Character,
+        poses: &[Pose],
+    ) -> Result<MotionFeatures, AlignError> {
+        if let Some(frame) = poses.iter().position(|p| !p.is_finite()) {
+            return Err(AlignError::NonFinite {
+                what: name.to_string(),
+                frame,
+            });
+        }
+        let mut f = MotionFeatures {
+            name: name.to_string(),
+            positions: Vec::with_capacity(poses.len() * BODY_COUNT),
+            rotations: Vec::with_capacity(poses.len() * BODY_COUNT),
+            root: Vec::with_capacity(poses.len()),
+            yaw: Vec::with_capacity(poses.len()),
+        };
+        for pose in poses {
+            for t in forward_kinematics(character, pose) {
+                f.positions.push(t.position);
+                f.rotations.push(t.rotation);
+            }
+            f.root
+                .push(Vec3::new(pose.root_position.x, 0.0, pose.root_position.z));
+            f.yaw.push(heading_yaw(pose.rotations[0]));
+        }
+        Ok(f)
+    }
+
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.root.len()
+    }
+
+    /// Frame `f` (fractional, clamped) as (integer frame, blend to the next).
+    fn at(&self, f: f32) -> (usize, f32) {
+        let last = self.frames() - 1;
+        let f = f.clamp(0.0, last as f32);
+        let i = (f.floor() as usize).min(last.saturating_sub(1));
+        (i, if last == 0 { 0.0 } else { f - i as f32 })
+    }
+
+    fn body(&self, f: f32, b: usize) -> (Vec3, Quat) {
+        let (i, u) = self.at(f);
+        let (a, c) = (
+            i * BODY_COUNT + b,
+            (i + 1).min(self.frames() - 1) * BODY_COUNT + b,
+        );
+        if u == 0.0 {
+            return (self.positions[a], self.rotations[a]);
+        }
+        (
+            self.positions[a].lerp(self.positions[c], u),
+            self.rotations[a].slerp(self.rotations[c], u),
+        )
+    }
+
+    fn anchor(&self, f: f32) -> (Vec3, f32) {
+        let (i, u) = self.at(f);
+        let j = (i + 1).min(self.frames() - 1);
+        let mut dyaw = self.yaw[j] - self.yaw[i];
+        dyaw =
+            (dyaw + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        (self.root[i].lerp(self.root[j], u), self.yaw[i] + u * dyaw)
+    }
+}
+
+/// The window error D(fs, fm) between the simulation `s` and the clip `m` (see the module docs).
+pub fn window_error(
+    s: &MotionFeatures,
+    m: &MotionFeatures,
+    fs: f32,
+    fm: f32,
+    config: &WindowConfig,
+) -> f32 {
+    let (s_root, s_yaw) = s.anchor(fs);
+    let (m_root, m_yaw) = m.anchor(fm);
+    let turn = Quat::from_rotation_y(s_yaw - m_yaw);
+    let mut d = 0.0;
+    for (i, w) in config.frame_weights.iter().enumerate() {
+        let mut frame = 0.0;
+        for b in 0..BODY_COUNT {
+            let (ps, qs) = s.body(fs + i as f32, b);
+            let (pm, qm) = m.body(fm + i as f32, b);
+            let pm = turn * (pm - m_root) + s_root;
+            let qm = turn * qm;
+            frame += config.position_weights[b] * ps.distance(pm)
+                + config.angle_weights[b] * rotation_angle_between(qs, qm);
+        }
+        d += w * frame;
+    }
+    d
+}
+
+/// The best alignment of one clip.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Alignment {
+    /// Index of the clip among those searched.
+    pub clip: usize,
+    /// Simulation frame (fractional after refinement).
+    pub fs: f32,
+    /// Clip frame.
+    pub fm: f32,
+    /// Window error there.
+    pub error: f32,
+}
+
+fn check_lengths(
+    s: &MotionFeatures,
+    clips: &[MotionFeatures],
+    config: &WindowConfig,
+) -> Result<(), AlignError> {
+    config.validate()?;
+    if clips.is_empty() {
+        return Err(AlignError::NoClips);
+    }
+    for f in std::iter::once(s).chain(clips) {
+        if f.frames() < config.window {
+            return Err(AlignError::TooShort {
+                what: f.name.clone(),
+                frames: f.frames(),
+                window: config.window,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Every clip × every fs in `fs_span` (clamped to the track) × every fm: the best alignment of
+/// each clip, in clip order.
+pub fn exhaustive(
+    s: &MotionFeatures,
+    clips: &[MotionFeatures],
+    fs_span: std::ops::RangeInclusive<usize>,
+    config: &WindowConfig,
+) -> Result<Vec<Alignment>, AlignError> {
+    check_lengths(s, clips, config)?;
+    let fs_last = (*fs_span.end()).min(s.frames() - config.window);
+    let fs_first = (*fs_span.start()).min(fs_last);
+    Ok(clips
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let mut best = Alignment {
+                clip: k,
+                fs: 0.0,
+                fm: 0.0,
+                error: f32::INFINITY,
+            };
+            for fs in fs_first..=fs_last {
+                for fm in 0..=m.frames() - config.window {
+                    let e = window_error(s, m, fs as f32, fm as f32, config);
+                    if e < best.error {
+                        best = Alignment {
+                            clip: k,
+                            fs: fs as f32,
+                            fm: fm as f32,
+                            error: e,
+                        };
+                    }
+                }
+            }
+            best
+        })
+        .collect())
+}
+
+/// Central-difference step of the BFGS gradient, frames: wide enough to see past the kinks
+/// of frame interpolation.
+pub const BFGS_GRADIENT_STEP_FRAMES: f64 = 0.25;
+
+/// Knobs of [`optimised`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SearchConfig {
+    /// Grid step on both axes, frames.
+    pub grid_step: usize,
+    /// Stop the grid when a whole row (one fs) brings no improvement.
+    pub early_cut: bool,
+    /// Number of best grid points refined by BFGS.
+    pub refined_starts: usize,
+}
+
+impl Default for SearchConfig {
+    /// The paper's grid of 10 frames, early cut on, the best grid point refined.
+    fn default() -> Self {
+        SearchConfig {
+            grid_step: 10,
+            early_cut: true,
+            refined_starts: 1,
+        }
+    }
+}
+
+/// The paper's optimised alignment of one clip: grid, early cut, BFGS (see the module docs).
+pub fn optimised(
+    s: &MotionFeatures,
+    m: &MotionFeatures,
+    clip: usize,
+    fs_span: std::ops::RangeInclusive<usize>,
+    config: &WindowConfig,
+    search: &SearchConfig,
+) -> Result<Alignment, AlignError> {
+    check_lengths(s, std::slice::from_ref(m), config)?;
+    let fs_last = (*fs_span.end()).min(s.frames() - config.window);
+    let fs_first = (*fs_span.start()).min(fs_last);
+    let fm_last = m.frames() - config.window;
+    let step = search.grid_step.max(1);
+    let mut grid: Vec<Alignment> = Vec::new();
+    let mut best = f32::INFINITY;
+    let mut fs = fs_first;
+    loop {
+        let mut row_best = f32::INFINITY;
+        let mut fm = 0;
+        loop {
+            let e = window_error(s, m, fs as f32, fm as f32, config);
+            grid.push(Alignment {
+                clip,
+                fs: fs as f32,
+                fm: fm as f32,
+                error: e,
+            });
+            row_best = row_best.min(e);
+            if fm == fm_last {
+                break;
+            }
+            fm = (fm + step).min(fm_last);
+        }
+        let improved = row_best < best;
+        best = best.min(row_best);
+        if (search.early_cut && !improved) || fs == fs_last {
+            break;
+        }
+        fs = (fs + step).min(fs_last);
+    }
+    grid.sort_by(|a, b| a.error.total_cmp(&b.error));
+    let bfgs = BfgsConfig {
+        gradient_step: BFGS_GRADIENT_STEP_FRAMES,
+        ..BfgsConfig::default()
+    };
+    let lower = [fs_first as f64, 0.0];
+    let upper = [fs_last as f64, fm_last as f64];
+    let f = |x: &[f64; 2]| window_error(s, m, x[0] as f32, x[1] as f32, config) as f64;
+    let mut out = grid[0];
+    for start in grid.iter().take(search.refined_starts.max(1)) {
+        let r = minimize(f, [start.fs as f64, start.fm as f64], lower, upper, &bfgs);
+        if (r.value as f32) < out.error {
+            out = Alignment {
+                clip,
+                fs: r.x[0] as f32,
+                fm: r.x[1] as f32,
+                error: r.value as f32,
+            };
+        }
+    }
+    // D is a sum of norms, kinked at exact matches (which sit on whole frames when the track is
+    // a replay of the clip): polish on the whole frames around the result.
+    let (fs0, fm0) = (out.fs.round() as i64, out.fm.round() as i64);
+    for dfs in -1..=1i64 {
+        for dfm in -1..=1i64 {
+            let (a, b) = (fs0 + dfs, fm0 + dfm);
+            if a < fs_first as i64 || a > fs_last as i64 || b < 0 || b > fm_last as i64 {
+                continue;
+            }
+            let e = window_error(s, m, a as f32, b as f32, config);
+            if e < out.error {
+                out = Alignment {
+                    clip,
+                    fs: a as f32,
+                    fm: b as f32,
+                    error: e,
+                };
+            }
+        }
+    }
+    Ok(out)
+}
