@@ -138,18 +138,19 @@ impl MotionFeatures {
         (i, if last == 0 { 0.0 } else { f - i as f32 })
     }
 
-    fn body(&self, f: f32, b: usize) -> (Vec3, Quat) {
+    /// Every body's position and rotation at frame `f` (interpolated between frames).
+    fn frame(&self, f: f32) -> ([Vec3; BODY_COUNT], [Quat; BODY_COUNT]) {
         let (i, u) = self.at(f);
-        let (a, c) = (
-            i * BODY_COUNT + b,
-            (i + 1).min(self.frames() - 1) * BODY_COUNT + b,
-        );
+        let a = i * BODY_COUNT;
+        let p: [Vec3; BODY_COUNT] = std::array::from_fn(|b| self.positions[a + b]);
+        let q: [Quat; BODY_COUNT] = std::array::from_fn(|b| self.rotations[a + b]);
         if u == 0.0 {
-            return (self.positions[a], self.rotations[a]);
+            return (p, q);
         }
+        let c = (i + 1).min(self.frames() - 1) * BODY_COUNT;
         (
-            self.positions[a].lerp(self.positions[c], u),
-            self.rotations[a].slerp(self.rotations[c], u),
+            std::array::from_fn(|b| p[b].lerp(self.positions[c + b], u)),
+            std::array::from_fn(|b| q[b].slerp(self.rotations[c + b], u)),
         )
     }
 
@@ -174,16 +175,16 @@ pub fn window_error(
     let (s_root, s_yaw) = s.anchor(fs);
     let (m_root, m_yaw) = m.anchor(fm);
     let turn = Quat::from_rotation_y(s_yaw - m_yaw);
+    let shift = s_root - turn * m_root;
     let mut d = 0.0;
     for (i, w) in config.frame_weights.iter().enumerate() {
+        let (sp, sq) = s.frame(fs + i as f32);
+        let (mp, mq) = m.frame(fm + i as f32);
         let mut frame = 0.0;
         for b in 0..BODY_COUNT {
-            let (ps, qs) = s.body(fs + i as f32, b);
-            let (pm, qm) = m.body(fm + i as f32, b);
-            let pm = turn * (pm - m_root) + s_root;
-            let qm = turn * qm;
-            frame += config.position_weights[b] * ps.distance(pm)
-                + config.angle_weights[b] * rotation_angle_between(qs, qm);
+            let pm = turn * mp[b] + shift;
+            frame += config.position_weights[b] * sp[b].distance(pm)
+                + config.angle_weights[b] * rotation_angle_between(sq[b], turn * mq[b]);
         }
         d += w * frame;
     }
