@@ -11,6 +11,9 @@ use recoil::physics::simulate::{Scenario, SimulationConfig, simulate, stress};
 use recoil::physics::{Ball, Impact, Opponent};
 use recoil::render::{FilmstripOptions, clip_panels, encode_png, filmstrip_png, render_panels};
 
+/// Seconds into the walk at which the demo's ball is thrown.
+const DEMO_PHASE_S: f32 = 0.3;
+
 /// Panels in `recoil simulate`'s filmstrip.
 const SIMULATION_PANELS: usize = 8;
 use recoil::{Body, Character};
@@ -123,6 +126,35 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
         /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The main job: a walking character hit by the default ball, the full response
+    /// (simulation, reaction choice, alignment, lookahead, blend into the clip).
+    Demo {
+        /// Folder for response.bvh, filmstrip.png and report.json.
+        #[arg(long, value_name = "DIR", default_value = "out/demo")]
+        out: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The full response to an impact; takes `recoil simulate`'s scenario flags.
+    Respond {
+        #[arg(long, default_value = "walk")]
+        base: BaseArg,
+        /// The ball, as for `recoil simulate`.
+        #[arg(long, default_value = "")]
+        ball: String,
+        #[arg(long)]
+        phase: Option<f32>,
+        /// An opponent's punch instead of a ball.
+        #[arg(long, conflicts_with = "ball")]
+        opponent: bool,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
         #[arg(long)]
         json: bool,
     },
@@ -254,6 +286,42 @@ fn run(cli: Cli) -> Result<()> {
                 phase,
                 seconds,
                 seed,
+                &out,
+                json,
+            )
+        }
+        Command::Demo { out, json } => {
+            let scenario = Scenario {
+                base: BaseKind::Walk,
+                phase: DEMO_PHASE_S,
+                impact: Impact::Ball(Ball::default()),
+            };
+            cmd_respond(&library, &scenario, &out, json)
+        }
+        Command::Respond {
+            base,
+            ball,
+            phase,
+            opponent,
+            seed,
+            out,
+            json,
+        } => {
+            let base: BaseKind = base.into();
+            let impact = if opponent {
+                Impact::Opponent(Opponent::default())
+            } else {
+                Impact::Ball(Ball::parse(&ball, Ball::default())?)
+            };
+            let phase = phase
+                .unwrap_or_else(|| recoil::physics::simulate::random_phase(&library, base, seed));
+            cmd_respond(
+                &library,
+                &Scenario {
+                    base,
+                    phase,
+                    impact,
+                },
                 &out,
                 json,
             )
@@ -413,6 +481,139 @@ fn cmd_stress(library: &Library, impacts: usize, seed: u64, json: bool) -> Resul
             r.lowest_point * 1000.0,
             r.physics_ms_per_sim_s,
             start.elapsed().as_secs_f64()
+        )
+    })
+}
+
+fn cmd_respond(library: &Library, scenario: &Scenario, out: &Path, json: bool) -> Result<()> {
+    use recoil::response::{AllEntries, Responder, ResponderConfig};
+    let config = ResponderConfig {
+        with_exhaustive: true,
+        ..ResponderConfig::default()
+    };
+    let responder = Responder::new(library.clone(), config)?;
+    let response = responder.respond(scenario, &AllEntries)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let fps = response.motion.fps();
+    let all: Vec<recoil::Pose> = response
+        .before
+        .iter()
+        .chain(response.motion.poses())
+        .copied()
+        .collect();
+    let whole = Clip::new("response", fps, all)?;
+    write_file(
+        &out.join("response.bvh"),
+        write_clip(&whole, &library.character).as_bytes(),
+    )?;
+    let Some(reaction) = &response.reaction else {
+        let value = json!({"impact": null, "entry": null});
+        write_file(
+            &out.join("report.json"),
+            serde_json::to_string_pretty(&value)?.as_bytes(),
+        )?;
+        return report(json, value, || "the ball missed: no reaction".to_string());
+    };
+    let impact = response
+        .impact
+        .map(|i| (i.body.name(), i.impulse_ns))
+        .unwrap_or(("none", 0.0));
+    // Filmstrip: before, impact, simulation, blend, clip.
+    let b = response.before.len();
+    let (blend_start, blend_end) = response.blend_frames;
+    let last = whole.frame_count() - 1;
+    let picks = [
+        (0, "before"),
+        (b / 2, "before"),
+        (b, "impact"),
+        (b + blend_start / 2, "simulation"),
+        (b + blend_start, "blend"),
+        (b + blend_end, "clip"),
+        (b + (blend_end + last - b) / 2, "clip"),
+        (last, "clip"),
+    ];
+    let panels: Vec<recoil::render::Panel> = picks
+        .iter()
+        .map(|&(f, stage)| {
+            let f = f.min(last);
+            recoil::render::Panel {
+                pose: whole.poses()[f],
+                label: format!("{stage} {:.2} s", f as f32 / fps),
+                props: Vec::new(),
+            }
+        })
+        .collect();
+    let title = format!(
+        "hit on the {} ({:.0} N·s) → {}{} ({})",
+        impact.0,
+        impact.1,
+        reaction.name,
+        if reaction.mirrored { ", mirrored" } else { "" },
+        reaction.strategy.name()
+    );
+    let options = FilmstripOptions {
+        title: Some(title.clone()),
+        ..FilmstripOptions::default()
+    };
+    write_file(
+        &out.join("filmstrip.png"),
+        &encode_png(&render_panels(&library.character, &panels, &options)?)?,
+    )?;
+    let ex = reaction.exhaustive;
+    let regret = ex.map(|e| {
+        if e.error > 0.0 {
+            reaction.error / e.error - 1.0
+        } else {
+            0.0
+        }
+    });
+    let t = response.timings;
+    let value = json!({
+        "impact": response.impact.map(|i| json!({"time_s": i.time_s, "body": i.body.name(), "impulse_ns": i.impulse_ns})),
+        "entry": reaction.name,
+        "mirrored": reaction.mirrored,
+        "strategy": reaction.strategy,
+        "fs": reaction.fs,
+        "fm": reaction.fm,
+        "error": reaction.error,
+        "exhaustive": ex.map(|e| {
+            let entry = &library.entries[e.clip];
+            json!({"entry": entry.name, "mirrored": entry.mirrored, "fs": e.fs, "fm": e.fm, "error": e.error})
+        }),
+        "regret": regret,
+        "timings_ms": {"physics": t.physics, "features": t.features, "classify": t.classify, "align": t.align, "blend": t.blend, "total": t.total},
+        "frames": whole.frame_count(),
+    });
+    write_file(
+        &out.join("report.json"),
+        serde_json::to_string_pretty(&value)?.as_bytes(),
+    )?;
+    report(json, value, || {
+        format!(
+            "{title}\n  aligned at fs {:.1}, fm {:.1} (D {:.3}); exhaustive optimum {} (D {:.3}), regret {:+.1} %\n  timings: physics {:.1} ms, features {:.2} ms, classify {:.3} ms, align {:.2} ms, blend {:.2} ms, total {:.1} ms\n  wrote {}/response.bvh, filmstrip.png, report.json",
+            reaction.fs,
+            reaction.fm,
+            reaction.error,
+            ex.map_or("-".to_string(), |e| format!(
+                "{}{} at fs {}, fm {}",
+                library.entries[e.clip].name,
+                if library.entries[e.clip].mirrored {
+                    " (mirrored)"
+                } else {
+                    ""
+                },
+                e.fs,
+                e.fm
+            )),
+            ex.map_or(0.0, |e| e.error),
+            regret.unwrap_or(0.0) * 100.0,
+            t.physics,
+            t.features,
+            t.classify,
+            t.align,
+            t.blend,
+            t.total,
+            out.display()
         )
     })
 }

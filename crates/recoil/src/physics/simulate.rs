@@ -202,6 +202,29 @@ pub fn simulate(
     scenario: &Scenario,
     config: &SimulationConfig,
 ) -> Result<Simulation, SimulationError> {
+    simulate_with(library, scenario, config, None)
+}
+
+/// PD targets that take over from pass 1's held pose at some point after contact (the
+/// response's lookahead controller).
+pub trait TargetPlan {
+    /// Seconds after contact at which the plan takes over.
+    fn start(&self) -> f32;
+    /// Gains from then on.
+    fn gains(&self) -> &ControllerConfig;
+    /// The target pose `t` seconds after contact.
+    fn target(&self, t: f32) -> Pose;
+}
+
+/// [`simulate`], with `plan`'s targets from its start on. Deterministic: until the plan starts
+/// the run is bit-identical to [`simulate`]'s, so this is how a run is "rewound" to a decision
+/// instant and continued differently.
+pub fn simulate_with(
+    library: &Library,
+    scenario: &Scenario,
+    config: &SimulationConfig,
+    plan: Option<&dyn TargetPlan>,
+) -> Result<Simulation, SimulationError> {
     let base = &library
         .base(scenario.base)
         .ok_or(SimulationError::NoBaseMotion(scenario.base))?
@@ -246,6 +269,7 @@ pub fn simulate(
         }
     };
     let controller = Controller::new(c, &config.gains);
+    let planned = plan.map(|p| (p, Controller::new(c, p.gains())));
 
     let frame_dt = 1.0 / base.fps();
     let mut sim = Simulation {
@@ -292,6 +316,16 @@ pub fn simulate(
                     sim.before.push(base.sample(next_frame));
                     sim.striker_path.push(striker.shapes(&world, c));
                 }
+            }
+        }
+        if let (Some(t0), Some((plan, servos))) = (contact_at, &planned) {
+            let since = now - t0;
+            if since + 0.5 * dt >= plan.start() {
+                servos.set_targets(
+                    &mut world,
+                    &plan.target(since + dt),
+                    Some((&plan.target(since + 2.0 * dt), dt)),
+                );
             }
         }
         striker.advance(&mut world, c, now + dt);

@@ -154,13 +154,41 @@ impl MotionFeatures {
         )
     }
 
-    fn anchor(&self, f: f32) -> (Vec3, f32) {
+    /// The root's ground-plane position and heading yaw at frame `f` (interpolated).
+    pub fn anchor(&self, f: f32) -> (Vec3, f32) {
         let (i, u) = self.at(f);
         let j = (i + 1).min(self.frames() - 1);
         let mut dyaw = self.yaw[j] - self.yaw[i];
         dyaw =
             (dyaw + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
         (self.root[i].lerp(self.root[j], u), self.yaw[i] + u * dyaw)
+    }
+}
+
+/// A turn about +Y and a shift on the ground: how a clip is placed onto a simulation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GroundTransform {
+    pub turn: Quat,
+    pub shift: Vec3,
+}
+
+impl GroundTransform {
+    /// The transform taking the clip anchor `m` (ground position, yaw) onto the simulation
+    /// anchor `s`.
+    pub fn between(s: (Vec3, f32), m: (Vec3, f32)) -> GroundTransform {
+        let turn = Quat::from_rotation_y(s.1 - m.1);
+        GroundTransform {
+            turn,
+            shift: s.0 - turn * m.0,
+        }
+    }
+
+    /// `pose` placed by the transform.
+    pub fn apply(&self, pose: &Pose) -> Pose {
+        let mut out = *pose;
+        out.root_position = self.turn * pose.root_position + self.shift;
+        out.rotations[0] = (self.turn * pose.rotations[0]).normalize();
+        out
     }
 }
 
@@ -172,10 +200,7 @@ pub fn window_error(
     fm: f32,
     config: &WindowConfig,
 ) -> f32 {
-    let (s_root, s_yaw) = s.anchor(fs);
-    let (m_root, m_yaw) = m.anchor(fm);
-    let turn = Quat::from_rotation_y(s_yaw - m_yaw);
-    let shift = s_root - turn * m_root;
+    let GroundTransform { turn, shift } = GroundTransform::between(s.anchor(fs), m.anchor(fm));
     let mut d = 0.0;
     for (i, w) in config.frame_weights.iter().enumerate() {
         let (sp, sq) = s.frame(fs + i as f32);

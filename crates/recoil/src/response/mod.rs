@@ -1,5 +1,12 @@
-//! The response (DESIGN steps 5–7). So far: the time alignment between a simulation and the
-//! reaction clips ([`align`]) and its optimiser ([`bfgs`]).
+//! The response (DESIGN steps 5–7): time alignment between a simulation and the reaction clips
+//! ([`align`], optimised with [`bfgs`]), blends ([`blend`]), and the [`pipeline`] that a game
+//! calls (the Responder).
 
 pub mod align;
 pub mod bfgs;
+pub mod blend;
+pub mod pipeline;
+
+pub use pipeline::{
+    AllEntries, Reaction, Responder, ResponderConfig, Response, ResponseError, Selector,
+};

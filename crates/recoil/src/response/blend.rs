@@ -1,0 +1,16 @@
+//! Blends: the ease-in/ease-out weight and the one blend path every part of a pose shares
+//! (root position linear, rotations slerp — [`Pose::interpolate`]).
+
+use crate::motion::Pose;
+
+/// Ease-in/ease-out weight s(u) = (1 − cos πu) / 2, u clamped to [0, 1]: s(0) = 0, s(1) = 1,
+/// zero slope at both ends.
+pub fn ease_in_out(u: f32) -> f32 {
+    let u = if u.is_nan() { 0.0 } else { u.clamp(0.0, 1.0) };
+    0.5 - 0.5 * (std::f32::consts::PI * u).cos()
+}
+
+/// `from` blended toward `to` by the eased weight of `u`.
+pub fn eased(from: &Pose, to: &Pose, u: f32) -> Pose {
+    from.interpolate(to, ease_in_out(u))
+}

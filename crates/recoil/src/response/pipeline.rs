@@ -1,0 +1,319 @@
+//! The Responder: what a game calls. Built once from a library; `respond` simulates the impact
+//! (pass 1), selects a reaction entry, aligns it in time, rewinds to the decision instant and
+//! simulates on with the lookahead controller, then blends into the aligned clip.
+
+use crate::library::{Library, Strategy};
+use crate::motion::{Clip, ClipError, Pose};
+use crate::physics::controller::ControllerConfig;
+use crate::physics::simulate::{
+    ImpactInfo, Scenario, SimulationConfig, SimulationError, TargetPlan, simulate, simulate_with,
+};
+use crate::response::align::{
+    AlignError, Alignment, GroundTransform, MotionFeatures, SearchConfig, WindowConfig, exhaustive,
+    optimised, window_error,
+};
+use crate::response::blend::eased;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Why a response could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResponseError {
+    #[error(transparent)]
+    Simulation(#[from] SimulationError),
+    #[error(transparent)]
+    Align(#[from] AlignError),
+    #[error(transparent)]
+    Clip(#[from] ClipError),
+    #[error("the selector offered no library entry")]
+    NoCandidates,
+}
+
+/// The selection step: which library entries to align (the classifier drops in here).
+pub trait Selector: Sync {
+    /// Indices into the library's entries to align against `track`.
+    fn candidates(&self, library: &Library, track: &MotionFeatures) -> Vec<usize>;
+}
+
+/// Every entry (exhaustive clip choice with fast alignment: top-k = all).
+pub struct AllEntries;
+
+impl Selector for AllEntries {
+    fn candidates(&self, library: &Library, _track: &MotionFeatures) -> Vec<usize> {
+        (0..library.entries.len()).collect()
+    }
+}
+
+/// Settings of the Responder.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ResponderConfig {
+    /// Pass 1 (and the lookahead pass's physics).
+    pub simulation: SimulationConfig,
+    pub window: WindowConfig,
+    pub search: SearchConfig,
+    /// The decision instant after contact, s (the lookahead starts here, or at fs if earlier).
+    pub decision_s: f32,
+    /// fs is searched from contact to this long after it, s.
+    pub search_span_s: f32,
+    /// Gains of the lookahead controller.
+    pub lookahead_gains: ControllerConfig,
+    /// Also run the exhaustive search, for the regret.
+    pub with_exhaustive: bool,
+}
+
+/// Default decision instant after contact, s (the paper records features 0–0.2 s after).
+pub const DEFAULT_DECISION_S: f32 = 0.2;
+/// Default fs search span after contact, s.
+pub const DEFAULT_SEARCH_SPAN_S: f32 = 0.8;
+
+impl Default for ResponderConfig {
+    fn default() -> Self {
+        ResponderConfig {
+            simulation: SimulationConfig::default(),
+            window: WindowConfig::default(),
+            search: SearchConfig::default(),
+            decision_s: DEFAULT_DECISION_S,
+            search_span_s: DEFAULT_SEARCH_SPAN_S,
+            lookahead_gains: ControllerConfig::tracking(),
+            with_exhaustive: false,
+        }
+    }
+}
+
+/// Milliseconds spent per stage of one response.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Timings {
+    pub physics: f64,
+    pub features: f64,
+    pub classify: f64,
+    pub align: f64,
+    pub blend: f64,
+    pub total: f64,
+}
+
+/// The chosen reaction.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Reaction {
+    /// Index into the library's entries.
+    pub entry: usize,
+    pub name: String,
+    pub mirrored: bool,
+    pub strategy: Strategy,
+    /// Simulation and clip frames of the alignment (frames after contact / into the clip).
+    pub fs: f32,
+    pub fm: f32,
+    /// Window error there.
+    pub error: f32,
+    /// The exhaustive optimum over every entry, when asked for.
+    pub exhaustive: Option<Alignment>,
+}
+
+/// A response: the motion from contact on, at the clip rate, and how it was made.
+#[derive(Clone, Debug)]
+pub struct Response {
+    /// `None` when nothing hit.
+    pub impact: Option<ImpactInfo>,
+    /// The base motion from the impact's start to contact.
+    pub before: Vec<Pose>,
+    /// From contact: lookahead simulation to fs, the W-frame blend, then the aligned clip.
+    pub motion: Clip,
+    pub reaction: Option<Reaction>,
+    /// Frame of `motion` where the blend into the clip starts, and where it ends.
+    pub blend_frames: (usize, usize),
+    pub timings: Timings,
+}
+
+/// Builds responses on one library.
+pub struct Responder {
+    pub library: Library,
+    pub config: ResponderConfig,
+    clips: Vec<MotionFeatures>,
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1000.0
+}
+
+/// Lookahead targets: from the decision frame to fs, the held pose slerps toward the clip
+/// frames fm − (fs − f) (ease in/out); from fs on, the clip itself.
+struct Lookahead<'a> {
+    held: Pose,
+    clip: &'a Clip,
+    decision: f32,
+    fs: f32,
+    fm: f32,
+    fps: f32,
+    /// Shortest ramp from the held pose to the clip, frames.
+    ramp_frames: f32,
+    gains: ControllerConfig,
+}
+
+impl TargetPlan for Lookahead<'_> {
+    fn start(&self) -> f32 {
+        self.decision / self.fps
+    }
+
+    fn gains(&self) -> &ControllerConfig {
+        &self.gains
+    }
+
+    fn target(&self, t: f32) -> Pose {
+        let f = t * self.fps;
+        let clip_pose = self.clip.sample_frame(self.fm - (self.fs - f));
+        // The ramp lasts until fs, and at least a window: a choice at (or before) the decision
+        // instant must not yank the servos onto the clip within a frame.
+        let span = (self.fs - self.decision).max(self.ramp_frames);
+        eased(&self.held, &clip_pose, (f - self.decision) / span)
+    }
+}
+
+impl Responder {
+    /// Precomputes the body data of every library entry.
+    pub fn new(library: Library, config: ResponderConfig) -> Result<Responder, ResponseError> {
+        let clips = library
+            .entries
+            .iter()
+            .map(|e| MotionFeatures::new(&e.name, &library.character, e.clip.poses()))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Responder {
+            library,
+            config,
+            clips,
+        })
+    }
+
+    /// The full response to `scenario`, choosing among `selector`'s candidates.
+    pub fn respond(
+        &self,
+        scenario: &Scenario,
+        selector: &dyn Selector,
+    ) -> Result<Response, ResponseError> {
+        let start = Instant::now();
+        let lib = &self.library;
+        let c = &lib.character;
+        let mut timings = Timings::default();
+        let window = self.config.window.window;
+
+        // Pass 1, long enough to search the span and fit a window after it.
+        let t = Instant::now();
+        let mut sim_config = self.config.simulation.clone();
+        let fps = lib.base(scenario.base).map_or(30.0, |m| m.clip.fps());
+        sim_config.seconds = sim_config
+            .seconds
+            .max(self.config.search_span_s + (window + 1) as f32 / fps);
+        let pass1 = simulate(lib, scenario, &sim_config)?;
+        timings.physics += ms(t);
+        let Some(impact) = pass1.impact else {
+            let motion = Clip::new("response", fps, pass1.before.clone())?;
+            timings.total = ms(start);
+            return Ok(Response {
+                impact: None,
+                before: pass1.before,
+                motion,
+                reaction: None,
+                blend_frames: (0, 0),
+                timings,
+            });
+        };
+
+        let t = Instant::now();
+        let poses: Vec<Pose> = pass1.track.frames.iter().map(|f| f.pose).collect();
+        let track = MotionFeatures::new("simulation", c, &poses)?;
+        timings.features = ms(t);
+
+        let t = Instant::now();
+        let candidates = selector.candidates(lib, &track);
+        timings.classify = ms(t);
+        if candidates.is_empty() {
+            return Err(ResponseError::NoCandidates);
+        }
+
+        let t = Instant::now();
+        let span_frames = (self.config.search_span_s * fps).round() as usize;
+        let mut best: Option<Alignment> = None;
+        for &k in &candidates {
+            let a = optimised(
+                &track,
+                &self.clips[k],
+                k,
+                0..=span_frames,
+                &self.config.window,
+                &self.config.search,
+            )?;
+            if best.is_none_or(|b| a.error < b.error) {
+                best = Some(a);
+            }
+        }
+        let best = best.ok_or(ResponseError::NoCandidates)?;
+        timings.align = ms(t);
+        let exhaustive_best = if self.config.with_exhaustive {
+            exhaustive(&track, &self.clips, 0..=span_frames, &self.config.window)?
+                .into_iter()
+                .min_by(|a, b| a.error.total_cmp(&b.error))
+        } else {
+            None
+        };
+
+        // Rewind to the decision instant and simulate on with the lookahead controller.
+        let t = Instant::now();
+        let entry = &lib.entries[best.clip];
+        let decision = (self.config.decision_s * fps).min(best.fs).floor();
+        let held = poses[(decision as usize).min(poses.len() - 1)];
+        let plan = Lookahead {
+            held,
+            clip: &entry.clip,
+            decision,
+            fs: best.fs,
+            fm: best.fm,
+            fps,
+            ramp_frames: window as f32,
+            gains: self.config.lookahead_gains,
+        };
+        let mut pass2_config = sim_config.clone();
+        pass2_config.seconds = (best.fs.ceil() as usize + window + 1) as f32 / fps;
+        let pass2 = simulate_with(lib, scenario, &pass2_config, Some(&plan))?;
+        timings.physics += ms(t);
+
+        // Final blend over [fs, fs + W] into the aligned clip, then the clip.
+        let t = Instant::now();
+        let simulated: Vec<Pose> = pass2.track.frames.iter().map(|f| f.pose).collect();
+        let sim_features = MotionFeatures::new("lookahead", c, &simulated)?;
+        let clip_features = &self.clips[best.clip];
+        let place =
+            GroundTransform::between(sim_features.anchor(best.fs), clip_features.anchor(best.fm));
+        let fs0 = (best.fs.round() as usize).min(simulated.len() - 1);
+        let mut motion: Vec<Pose> = simulated[..fs0].to_vec();
+        for i in 0..=window {
+            let sim_pose = simulated[(fs0 + i).min(simulated.len() - 1)];
+            let clip_pose = place.apply(&entry.clip.sample_frame(best.fm + i as f32));
+            motion.push(eased(&sim_pose, &clip_pose, i as f32 / window as f32));
+        }
+        let blend_end = motion.len() - 1;
+        let mut f = best.fm + window as f32 + 1.0;
+        while f <= (entry.clip.frame_count() - 1) as f32 {
+            motion.push(place.apply(&entry.clip.sample_frame(f)));
+            f += 1.0;
+        }
+        let motion = Clip::new("response", fps, motion)?;
+        timings.blend = ms(t);
+        timings.total = ms(start);
+        let error = window_error(&track, clip_features, best.fs, best.fm, &self.config.window);
+        Ok(Response {
+            impact: Some(impact),
+            before: pass1.before,
+            motion,
+            reaction: Some(Reaction {
+                entry: best.clip,
+                name: entry.name.clone(),
+                mirrored: entry.mirrored,
+                strategy: entry.strategy,
+                fs: best.fs,
+                fm: best.fm,
+                error,
+                exhaustive: exhaustive_best,
+            }),
+            blend_frames: (fs0, blend_end),
+            timings,
+        })
+    }
+}
