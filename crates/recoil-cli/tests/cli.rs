@@ -528,3 +528,34 @@ fn bad_simulation_input_is_one_clean_error_line() {
     assert_clean_failure(&recoil(&["stress", "--impacts", "many"]), "many");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn demo_writes_the_response_and_reports_the_documented_json() {
+    let dir = scratch("demo");
+    let v = json_of(&recoil(&["demo", "--out", dir.to_str().unwrap(), "--json"]));
+    for key in [
+        "entry",
+        "mirrored",
+        "fs",
+        "fm",
+        "error",
+        "exhaustive",
+        "regret",
+        "timings_ms",
+    ] {
+        assert!(!v[key].is_null(), "{key} in {v}");
+    }
+    for key in ["entry", "fs", "fm", "error"] {
+        assert!(!v["exhaustive"][key].is_null(), "exhaustive.{key}");
+    }
+    for key in ["physics", "features", "classify", "align", "blend", "total"] {
+        assert!(v["timings_ms"][key].as_f64().is_some(), "timings_ms.{key}");
+    }
+    for file in ["response.bvh", "filmstrip.png", "report.json"] {
+        assert!(dir.join(file).exists(), "{file}");
+    }
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["entry"], v["entry"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
