@@ -158,6 +158,16 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's Table 1 on our data: exhaustive vs optimised search side by side over random
+    /// scenarios, per strategy (median ms, speed-up, regret), and the whole response time.
+    Bench {
+        #[arg(long, default_value_t = 50)]
+        scenarios: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Simulate many random impacts and count failures (NaN, explosions, sunk bodies, misses).
     Stress {
         /// Number of random impacts.
@@ -326,6 +336,11 @@ fn run(cli: Cli) -> Result<()> {
                 json,
             )
         }
+        Command::Bench {
+            scenarios,
+            seed,
+            json,
+        } => cmd_bench(&library, scenarios, seed, json),
         Command::Stress {
             impacts,
             seed,
@@ -615,6 +630,98 @@ fn cmd_respond(library: &Library, scenario: &Scenario, out: &Path, json: bool) -
             t.total,
             out.display()
         )
+    })
+}
+
+/// Median and 95th percentile of `values` (0 for none).
+fn quantile(values: &[f64], q: f64) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        0.0
+    } else {
+        v[((v.len() - 1) as f64 * q).round() as usize]
+    }
+}
+
+fn cmd_bench(library: &Library, scenarios: usize, seed: u64, json: bool) -> Result<()> {
+    use recoil::response::{Responder, ResponderConfig};
+    let responder = Responder::new(library.clone(), ResponderConfig::default())?;
+    let bar = indicatif::ProgressBar::new(scenarios as u64);
+    if json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let mut rows = Vec::new();
+    for i in 0..scenarios as u64 {
+        let scenario = recoil::physics::simulate::random_scenario(library, seed, i);
+        if let Some(c) = responder.compare_searches(&scenario)? {
+            rows.push(c);
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary = |rows: &[&recoil::response::SearchComparison]| {
+        let ex: Vec<f64> = rows.iter().map(|r| r.exhaustive_ms).collect();
+        let op: Vec<f64> = rows.iter().map(|r| r.optimised_ms).collect();
+        let speedup: Vec<f64> = rows
+            .iter()
+            .map(|r| r.exhaustive_ms / r.optimised_ms.max(1e-9))
+            .collect();
+        let regret: Vec<f64> = rows.iter().map(|r| r.regret as f64).collect();
+        let response: Vec<f64> = rows.iter().map(|r| r.response_ms).collect();
+        json!({
+            "n": rows.len(),
+            "exhaustive_ms_median": quantile(&ex, 0.5),
+            "optimised_ms_median": quantile(&op, 0.5),
+            "speedup_median": quantile(&speedup, 0.5),
+            "regret_median": quantile(&regret, 0.5),
+            "regret_p95": quantile(&regret, 0.95),
+            "response_ms_median": quantile(&response, 0.5),
+        })
+    };
+    let mut strategies: Vec<_> = rows.iter().map(|r| r.strategy).collect();
+    strategies.sort();
+    strategies.dedup();
+    let per_strategy: Vec<Value> = strategies
+        .iter()
+        .map(|s| {
+            let subset: Vec<_> = rows.iter().filter(|r| r.strategy == *s).collect();
+            merge(json!({"strategy": s}), summary(&subset))
+        })
+        .collect();
+    let all: Vec<_> = rows.iter().collect();
+    let value = json!({"scenarios": scenarios, "hits": rows.len(), "per_strategy": per_strategy, "overall": summary(&all)});
+    report(json, value.clone(), || {
+        let mut text = format!(
+            "{:<14} {:>4} {:>14} {:>14} {:>9} {:>9}\n",
+            "strategy", "n", "exhaustive ms", "optimised ms", "speed-up", "regret"
+        );
+        for row in value["per_strategy"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .chain(std::iter::once(&value["overall"]))
+        {
+            text += &format!(
+                "{:<14} {:>4} {:>14.2} {:>14.3} {:>8.0}× {:>8.1}%\n",
+                row["strategy"].as_str().unwrap_or("overall"),
+                row["n"],
+                row["exhaustive_ms_median"].as_f64().unwrap_or(0.0),
+                row["optimised_ms_median"].as_f64().unwrap_or(0.0),
+                row["speedup_median"].as_f64().unwrap_or(0.0),
+                row["regret_median"].as_f64().unwrap_or(0.0) * 100.0
+            );
+        }
+        text += &format!(
+            "regret p95 {:.1} %, whole response (physics included) median {:.1} ms; {} of {} scenarios hit",
+            value["overall"]["regret_p95"].as_f64().unwrap_or(0.0) * 100.0,
+            value["overall"]["response_ms_median"]
+                .as_f64()
+                .unwrap_or(0.0),
+            rows.len(),
+            scenarios
+        );
+        text
     })
 }
 

@@ -559,3 +559,30 @@ fn demo_writes_the_response_and_reports_the_documented_json() {
     assert_eq!(report["entry"], v["entry"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn bench_reports_table_one_json() {
+    let v = json_of(&recoil(&["bench", "--scenarios", "2", "--json"]));
+    assert_eq!(v["scenarios"], 2);
+    for key in [
+        "exhaustive_ms_median",
+        "optimised_ms_median",
+        "speedup_median",
+        "regret_median",
+        "regret_p95",
+        "response_ms_median",
+    ] {
+        assert!(v["overall"][key].as_f64().is_some(), "overall.{key} in {v}");
+    }
+    for row in v["per_strategy"].as_array().unwrap() {
+        for key in [
+            "strategy",
+            "exhaustive_ms_median",
+            "optimised_ms_median",
+            "speedup_median",
+            "regret_median",
+        ] {
+            assert!(!row[key].is_null(), "{key} in {row}");
+        }
+    }
+}

@@ -293,6 +293,14 @@ pub fn exhaustive(
 /// of frame interpolation.
 pub const BFGS_GRADIENT_STEP_FRAMES: f64 = 0.25;
 
+/// Most BFGS iterations per refined start: D is kinked (a sum of norms over interpolated
+/// frames), so progress after a few steps is noise.
+pub const BFGS_MAX_ITERATIONS: usize = 12;
+/// Most line-search halvings per BFGS iteration.
+pub const BFGS_MAX_BACKTRACKS: usize = 8;
+/// BFGS stops when an iteration gains less than this fraction of D.
+pub const BFGS_VALUE_TOLERANCE: f64 = 1e-4;
+
 /// Knobs of [`optimised`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct SearchConfig {
@@ -359,6 +367,9 @@ pub fn optimised(
     grid.sort_by(|a, b| a.error.total_cmp(&b.error));
     let bfgs = BfgsConfig {
         gradient_step: BFGS_GRADIENT_STEP_FRAMES,
+        max_iterations: BFGS_MAX_ITERATIONS,
+        max_backtracks: BFGS_MAX_BACKTRACKS,
+        value_tolerance: BFGS_VALUE_TOLERANCE,
         ..BfgsConfig::default()
     };
     let lower = [fs_first as f64, 0.0];

@@ -15,6 +15,8 @@ pub struct BfgsConfig {
     pub armijo: f64,
     /// Most halvings of the line-search step.
     pub max_backtracks: usize,
+    /// Stop when an iteration lowers the value by less than this fraction of it.
+    pub value_tolerance: f64,
 }
 
 impl Default for BfgsConfig {
@@ -25,6 +27,7 @@ impl Default for BfgsConfig {
             gradient_step: 1e-4,
             armijo: 1e-4,
             max_backtracks: 40,
+            value_tolerance: 0.0,
         }
     }
 }
@@ -123,10 +126,11 @@ pub fn minimize<const N: usize>(
             h = next;
         }
         let moved = s.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let gain = fx - f_new;
         x = x_new;
         fx = f_new;
         g = g_new;
-        if moved < 1e-12 {
+        if moved < 1e-12 || gain <= config.value_tolerance * fx.abs() {
             break;
         }
     }

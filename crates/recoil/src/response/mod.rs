@@ -8,5 +8,6 @@ pub mod blend;
 pub mod pipeline;
 
 pub use pipeline::{
-    AllEntries, Reaction, Responder, ResponderConfig, Response, ResponseError, Selector,
+    AllEntries, Reaction, Responder, ResponderConfig, Response, ResponseError, SearchComparison,
+    Selector,
 };

@@ -316,4 +316,76 @@ impl Responder {
             timings,
         })
     }
+
+    /// The paper's Table 1 measurement for one scenario: the exhaustive search (every entry ×
+    /// fs × fm) and the optimised search (grid + BFGS for every entry, top-k = all) on the same
+    /// pass-1 track, side by side, and the whole response. `None` when nothing hit.
+    pub fn compare_searches(
+        &self,
+        scenario: &Scenario,
+    ) -> Result<Option<SearchComparison>, ResponseError> {
+        let lib = &self.library;
+        let fps = lib.base(scenario.base).map_or(30.0, |m| m.clip.fps());
+        let mut sim_config = self.config.simulation.clone();
+        sim_config.seconds = sim_config
+            .seconds
+            .max(self.config.search_span_s + (self.config.window.window + 1) as f32 / fps);
+        let pass1 = simulate(lib, scenario, &sim_config)?;
+        if pass1.impact.is_none() {
+            return Ok(None);
+        }
+        let poses: Vec<Pose> = pass1.track.frames.iter().map(|f| f.pose).collect();
+        let track = MotionFeatures::new("simulation", &lib.character, &poses)?;
+        let span = 0..=(self.config.search_span_s * fps).round() as usize;
+        let t = Instant::now();
+        let ex = exhaustive(&track, &self.clips, span.clone(), &self.config.window)?
+            .into_iter()
+            .min_by(|a, b| a.error.total_cmp(&b.error))
+            .ok_or(ResponseError::NoCandidates)?;
+        let exhaustive_ms = ms(t);
+        let t = Instant::now();
+        let mut best: Option<Alignment> = None;
+        for k in 0..self.clips.len() {
+            let a = optimised(
+                &track,
+                &self.clips[k],
+                k,
+                span.clone(),
+                &self.config.window,
+                &self.config.search,
+            )?;
+            if best.is_none_or(|b| a.error < b.error) {
+                best = Some(a);
+            }
+        }
+        let optimised_ms = ms(t);
+        let best = best.ok_or(ResponseError::NoCandidates)?;
+        let t = Instant::now();
+        self.respond(scenario, &AllEntries)?;
+        let response_ms = ms(t);
+        Ok(Some(SearchComparison {
+            strategy: lib.entries[ex.clip].strategy,
+            exhaustive_ms,
+            optimised_ms,
+            regret: if ex.error > 0.0 {
+                best.error / ex.error - 1.0
+            } else {
+                0.0
+            },
+            response_ms,
+        }))
+    }
+}
+
+/// One scenario of the Table 1 measurement ([`Responder::compare_searches`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SearchComparison {
+    /// Strategy of the exhaustive optimum's entry.
+    pub strategy: Strategy,
+    pub exhaustive_ms: f64,
+    pub optimised_ms: f64,
+    /// D of the optimised result over D of the exhaustive optimum, minus one.
+    pub regret: f32,
+    /// The whole response, physics included.
+    pub response_ms: f64,
 }
