@@ -102,26 +102,11 @@ enum Command {
     },
     /// Throw a ball at the character and simulate its ragdoll response (pass 1).
     Simulate {
-        /// Base motion: walk or idle.
-        #[arg(long, default_value = "walk")]
-        base: BaseArg,
-        /// The ball: mass=KG,radius=M,speed=M/S,azimuth=DEG,height=M,target=BODY[,distance=M]
-        /// (keys left out keep the defaults 5 kg, 0.11 m, 8 m/s, 30°, 1.3 m, chest, 4 m).
-        #[arg(long, default_value = "")]
-        ball: String,
-        /// Seconds into the base motion at launch (default: drawn from --seed).
-        #[arg(long)]
-        phase: Option<f32>,
-        /// Instead of a ball, an opponent in front of the character throws the library's punch
-        /// at its chest.
-        #[arg(long, conflicts_with = "ball")]
-        opponent: bool,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         /// Seconds simulated after contact.
         #[arg(long, default_value_t = recoil::physics::simulate::DEFAULT_SECONDS_AFTER_CONTACT)]
         seconds: f32,
-        /// Seed for what is drawn at random (the launch phase).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
         /// Folder for track.bvh and filmstrip.png.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
@@ -141,20 +126,12 @@ enum Command {
     },
     /// The full response to an impact; takes `recoil simulate`'s scenario flags.
     Respond {
-        #[arg(long, default_value = "walk")]
-        base: BaseArg,
-        /// The ball, as for `recoil simulate`.
-        #[arg(long, default_value = "")]
-        ball: String,
-        #[arg(long)]
-        phase: Option<f32>,
-        /// An opponent's punch instead of a ball.
-        #[arg(long, conflicts_with = "ball")]
-        opponent: bool,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Folder for response.bvh, filmstrip.png and report.json.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
+        /// Machine-readable output.
         #[arg(long)]
         json: bool,
     },
@@ -179,6 +156,47 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// The scenario flags of `recoil simulate` and `recoil respond`.
+#[derive(clap::Args)]
+struct ScenarioArgs {
+    /// Base motion: walk or idle.
+    #[arg(long, default_value = "walk")]
+    base: BaseArg,
+    /// The ball: mass=KG,radius=M,speed=M/S,azimuth=DEG,height=M,target=BODY[,distance=M]
+    /// (keys left out keep the defaults 5 kg, 0.11 m, 8 m/s, 30°, 1.3 m, chest, 4 m).
+    #[arg(long, default_value = "")]
+    ball: String,
+    /// Seconds into the base motion at launch (default: drawn from --seed).
+    #[arg(long)]
+    phase: Option<f32>,
+    /// Instead of a ball, an opponent in front of the character throws the library's punch
+    /// at its chest.
+    #[arg(long, conflicts_with = "ball")]
+    opponent: bool,
+    /// Seed for what is drawn at random (the launch phase).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+impl ScenarioArgs {
+    fn scenario(&self, library: &Library) -> Result<Scenario> {
+        let base: BaseKind = self.base.into();
+        let impact = if self.opponent {
+            Impact::Opponent(Opponent::default())
+        } else {
+            Impact::Ball(Ball::parse(&self.ball, Ball::default())?)
+        };
+        let phase = self
+            .phase
+            .unwrap_or_else(|| recoil::physics::simulate::random_phase(library, base, self.seed));
+        Ok(Scenario {
+            base,
+            phase,
+            impact,
+        })
+    }
 }
 
 /// A base motion on the command line.
@@ -275,31 +293,11 @@ fn run(cli: Cli) -> Result<()> {
             )
         }
         Command::Simulate {
-            base,
-            ball,
-            phase,
-            opponent,
+            scenario,
             seconds,
-            seed,
             out,
             json,
-        } => {
-            let impact = if opponent {
-                Impact::Opponent(Opponent::default())
-            } else {
-                Impact::Ball(Ball::parse(&ball, Ball::default())?)
-            };
-            cmd_simulate(
-                &library,
-                base.into(),
-                impact,
-                phase,
-                seconds,
-                seed,
-                &out,
-                json,
-            )
-        }
+        } => cmd_simulate(&library, &scenario.scenario(&library)?, seconds, &out, json),
         Command::Demo { out, json } => {
             let scenario = Scenario {
                 base: BaseKind::Walk,
@@ -309,33 +307,10 @@ fn run(cli: Cli) -> Result<()> {
             cmd_respond(&library, &scenario, &out, json)
         }
         Command::Respond {
-            base,
-            ball,
-            phase,
-            opponent,
-            seed,
+            scenario,
             out,
             json,
-        } => {
-            let base: BaseKind = base.into();
-            let impact = if opponent {
-                Impact::Opponent(Opponent::default())
-            } else {
-                Impact::Ball(Ball::parse(&ball, Ball::default())?)
-            };
-            let phase = phase
-                .unwrap_or_else(|| recoil::physics::simulate::random_phase(&library, base, seed));
-            cmd_respond(
-                &library,
-                &Scenario {
-                    base,
-                    phase,
-                    impact,
-                },
-                &out,
-                json,
-            )
-        }
+        } => cmd_respond(&library, &scenario.scenario(&library)?, &out, json),
         Command::Bench {
             scenarios,
             seed,
@@ -383,29 +358,19 @@ fn run(cli: Cli) -> Result<()> {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
 fn cmd_simulate(
     library: &Library,
-    base: BaseKind,
-    impact: Impact,
-    phase: Option<f32>,
+    scenario: &Scenario,
     seconds: f32,
-    seed: u64,
     out: &Path,
     json: bool,
 ) -> Result<()> {
-    let phase =
-        phase.unwrap_or_else(|| recoil::physics::simulate::random_phase(library, base, seed));
-    let scenario = Scenario {
-        base,
-        phase,
-        impact,
-    };
+    let impact = scenario.impact;
     let config = SimulationConfig {
         seconds,
         ..SimulationConfig::default()
     };
-    let sim = simulate(library, &scenario, &config)?;
+    let sim = simulate(library, scenario, &config)?;
     let clip = sim.clip("simulation")?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_file(
