@@ -234,22 +234,27 @@ pub fn spawn_ball(world: &mut World, ball: &Ball, position: Vec3, velocity: Vec3
     }
 }
 
-/// The ragdoll body the ball will touch within `horizon` seconds at its current velocity, if any
-/// (a shape cast against the ragdoll's colliders).
-pub fn ball_will_hit(world: &World, ball: &BallHandle, horizon: f32) -> Option<Body> {
+/// A query pipeline that sees only the ragdoll's colliders (for strikers' look-ahead casts).
+pub fn ragdoll_query(world: &World) -> QueryPipeline<'_> {
     let s = &world.state;
-    let b = &s.bodies[ball.body];
     let filter = QueryFilter::new().groups(InteractionGroups::new(
         GROUP_STRIKER,
         GROUP_RAGDOLL,
         InteractionTestMode::And,
     ));
-    let query = s.broad_phase.as_query_pipeline(
+    s.broad_phase.as_query_pipeline(
         s.narrow_phase.query_dispatcher(),
         &s.bodies,
         &s.colliders,
         filter,
-    );
+    )
+}
+
+/// The ragdoll body the ball will touch within `horizon` seconds at its current velocity, if any
+/// (a shape cast against the ragdoll's colliders).
+pub fn ball_will_hit(world: &World, ball: &BallHandle, horizon: f32) -> Option<Body> {
+    let b = &world.state.bodies[ball.body];
+    let query = ragdoll_query(world);
     let options = ShapeCastOptions::with_max_time_of_impact(horizon);
     let (collider, _) =
         query.cast_shape(b.position(), b.linvel(), &Ball::shape(ball.radius), options)?;

@@ -5,7 +5,7 @@
 use crate::character::{Body, Character, Shape};
 use crate::motion::heading::heading_yaw;
 use crate::motion::{BodyTransform, Clip, Pose, forward_kinematics};
-use crate::physics::impact::{ScenarioError, body_of_collider, strike_contact};
+use crate::physics::impact::{ScenarioError, body_of_collider, ragdoll_query, strike_contact};
 use crate::physics::ragdoll::{GROUP_RAGDOLL, GROUP_STRIKER, World, shape_collider};
 use glam::{Quat, Vec3};
 use rapier3d::parry::query::ShapeCastOptions;
@@ -196,17 +196,7 @@ impl OpponentRig {
     ) -> Option<Body> {
         let s = &world.state;
         let later = self.transforms(character, t + horizon);
-        let filter = QueryFilter::new().groups(InteractionGroups::new(
-            GROUP_STRIKER,
-            GROUP_RAGDOLL,
-            InteractionTestMode::And,
-        ));
-        let query = s.broad_phase.as_query_pipeline(
-            s.narrow_phase.query_dispatcher(),
-            &s.bodies,
-            &s.colliders,
-            filter,
-        );
+        let query = ragdoll_query(world);
         for (b, h, c) in &self.bodies {
             let now = s.bodies[*h].translation();
             let velocity = (later[b.index()].position - now) / horizon;
