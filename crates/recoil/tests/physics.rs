@@ -23,6 +23,16 @@ fn scenario(base: BaseKind, ball: Ball) -> Scenario {
     }
 }
 
+/// Simulates `ball` thrown at the `base` motion 0.3 s in, with the default configuration.
+fn simulate_ball(base: BaseKind, ball: Ball) -> recoil::physics::Simulation {
+    simulate(
+        library(),
+        &scenario(base, ball),
+        &SimulationConfig::default(),
+    )
+    .unwrap()
+}
+
 #[test]
 fn servos_track_the_walk_with_the_root_pinned() {
     let lib = library();
@@ -118,7 +128,6 @@ fn a_rewound_world_replays_bit_exactly() {
 
 #[test]
 fn a_ball_pushes_the_character_along_its_flight() {
-    let lib = library();
     // From straight ahead into the chest of the standing fight idle.
     let ball = Ball {
         launch_azimuth: 0.0,
@@ -126,12 +135,7 @@ fn a_ball_pushes_the_character_along_its_flight() {
         mass: 6.0,
         ..Ball::default()
     };
-    let sim = simulate(
-        lib,
-        &scenario(BaseKind::Idle, ball),
-        &SimulationConfig::default(),
-    )
-    .unwrap();
+    let sim = simulate_ball(BaseKind::Idle, ball);
     let impact = sim.impact.expect("hits");
     assert_eq!(impact.body, Body::Chest);
     assert!(impact.impulse_ns > 10.0, "impulse {}", impact.impulse_ns);
@@ -155,36 +159,24 @@ fn a_ball_pushes_the_character_along_its_flight() {
 
 #[test]
 fn a_40_m_per_s_ball_hits_without_exploding() {
-    let lib = library();
     let ball = Ball {
         speed: 40.0,
         mass: 3.0,
         ..Ball::default()
     };
-    let sim = simulate(
-        lib,
-        &scenario(BaseKind::Walk, ball),
-        &SimulationConfig::default(),
-    )
-    .unwrap();
+    let sim = simulate_ball(BaseKind::Walk, ball);
     assert!(sim.impact.is_some(), "CCD catches the fast ball");
     assert!(!sim.health.nan && !sim.health.explosion, "{:?}", sim.health);
 }
 
 #[test]
 fn a_ball_that_falls_short_is_a_miss_not_an_error() {
-    let lib = library();
     let ball = Ball {
         speed: 0.5,
         launch_distance: 20.0,
         ..Ball::default()
     };
-    let sim = simulate(
-        lib,
-        &scenario(BaseKind::Walk, ball),
-        &SimulationConfig::default(),
-    )
-    .unwrap();
+    let sim = simulate_ball(BaseKind::Walk, ball);
     assert!(sim.impact.is_none());
     assert!(sim.track.frames.is_empty());
     assert!(sim.before.len() > 1, "the base motion played on");
