@@ -24,11 +24,14 @@ fn bench(c: &mut Criterion) {
     };
     let sim = simulate(&lib, &scenario, &SimulationConfig::default()).expect("simulates");
     let poses: Vec<_> = sim.track.frames.iter().map(|f| f.pose).collect();
-    let track = MotionFeatures::new("track", &lib.character, &poses).expect("track");
+    let track = MotionFeatures::new("track", &lib.character, &poses, sim.track.fps).expect("track");
     let clips: Vec<MotionFeatures> = lib
         .entries
         .iter()
-        .map(|e| MotionFeatures::new(&e.name, &lib.character, e.clip.poses()).expect("clip"))
+        .map(|e| {
+            MotionFeatures::new(&e.name, &lib.character, e.clip.poses(), e.clip.fps())
+                .expect("clip")
+        })
         .collect();
     let config = WindowConfig::default();
     let mut group = c.benchmark_group("align");

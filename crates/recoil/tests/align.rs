@@ -63,7 +63,7 @@ fn moved(poses: &[Pose], yaw: f32, shift: Vec3) -> Vec<Pose> {
 }
 
 fn features(name: &str, poses: &[Pose]) -> MotionFeatures {
-    MotionFeatures::new(name, &library().character, poses).unwrap()
+    MotionFeatures::new(name, &library().character, poses, 30.0).unwrap()
 }
 
 #[test]
@@ -163,7 +163,7 @@ fn bad_alignment_input_is_a_typed_error() {
     let mut bad = walk.poses().to_vec();
     bad[3].root_position.x = f32::NAN;
     assert!(matches!(
-        MotionFeatures::new("nan", &lib.character, &bad),
+        MotionFeatures::new("nan", &lib.character, &bad, 30.0),
         Err(AlignError::NonFinite { frame: 3, .. })
     ));
     let odd = WindowConfig {

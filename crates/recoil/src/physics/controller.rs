@@ -51,9 +51,15 @@ pub struct ControllerConfig {
 /// 9° at 30 Hz, 8° at 40 Hz (at 240 Hz, 2×4 solver iterations; the worst is the feet at
 /// toe-off, where the capture turns the foot 13° a frame).
 pub const TRACKING_HZ: f32 = 40.0;
-/// Natural frequency of the ragdoll-like preset (pass 1 after an impact), Hz: the body keeps its
-/// shape loosely and gives way to the hit.
-pub const RAGDOLL_HZ: f32 = 1.5;
+/// Natural frequencies of the ragdoll-like preset (pass 1 after an impact), Hz: the body gives
+/// way to the hit but keeps its feet for the few tenths of a second the reaction is searched
+/// over. Legs are stiffest (at 1.5 Hz everywhere the knees buckle within 0.3 s of any hit and
+/// every later simulation frame matches no reaction clip), the arms loosest.
+pub const RAGDOLL_SPINE_HZ: f32 = 6.0;
+/// See [`RAGDOLL_SPINE_HZ`].
+pub const RAGDOLL_ARMS_HZ: f32 = 3.0;
+/// See [`RAGDOLL_SPINE_HZ`].
+pub const RAGDOLL_LEGS_HZ: f32 = 8.0;
 
 impl ControllerConfig {
     /// Tracking gains: every group critically damped at [`TRACKING_HZ`].
@@ -67,13 +73,12 @@ impl ControllerConfig {
         }
     }
 
-    /// Low "ragdoll-like" gains for the first pass after an impact ([`RAGDOLL_HZ`]).
+    /// Low "ragdoll-like" gains for the first pass after an impact ([`RAGDOLL_SPINE_HZ`]).
     pub fn ragdoll_like() -> ControllerConfig {
-        let g = Gains::critical(RAGDOLL_HZ);
         ControllerConfig {
-            spine: g,
-            arms: g,
-            legs: g,
+            spine: Gains::critical(RAGDOLL_SPINE_HZ),
+            arms: Gains::critical(RAGDOLL_ARMS_HZ),
+            legs: Gains::critical(RAGDOLL_LEGS_HZ),
             torque_limit: None,
         }
     }

@@ -33,6 +33,8 @@ pub enum AlignError {
     BadWindow(String),
     #[error("there is nothing to align with: no clips")]
     NoClips,
+    #[error("the frame rate must be positive and finite, not {0}")]
+    BadRate(f32),
 }
 
 /// Weights of the window error, documented defaults below.
@@ -46,6 +48,10 @@ pub struct WindowConfig {
     pub position_weights: [f32; BODY_COUNT],
     /// Weight of each body's orientation error, per radian.
     pub angle_weights: [f32; BODY_COUNT],
+    /// Weight of each body's linear velocity error, per m/s (an extension of the paper's D:
+    /// the direction a hit pushes the body is what tells a step back from a step forward, and
+    /// positions alone see it only through the drift within the window).
+    pub velocity_weights: [f32; BODY_COUNT],
 }
 
 /// Default window, frames: 1/3 s at 30 fps, the span of a transition.
@@ -56,6 +62,10 @@ pub const DEFAULT_POSITION_WEIGHT: f32 = 1.0;
 /// radian of turn, so a body 20 cm off and one turned 57° weigh the same.
 pub const DEFAULT_ANGLE_WEIGHT: f32 = 0.2;
 
+/// Default velocity weight, per m/s: 1 m/s of velocity error counts as much as 30 cm of
+/// position error (a 5 kg ball at 8 m/s changes the trunk's speed by ≈ 0.6 m/s).
+pub const DEFAULT_VELOCITY_WEIGHT: f32 = 0.3;
+
 impl Default for WindowConfig {
     /// W = 10 frames, uniform frame weights 1/W, every body weighted alike.
     fn default() -> Self {
@@ -64,6 +74,7 @@ impl Default for WindowConfig {
             frame_weights: vec![1.0 / DEFAULT_WINDOW as f32; DEFAULT_WINDOW],
             position_weights: [DEFAULT_POSITION_WEIGHT; BODY_COUNT],
             angle_weights: [DEFAULT_ANGLE_WEIGHT; BODY_COUNT],
+            velocity_weights: [DEFAULT_VELOCITY_WEIGHT; BODY_COUNT],
         }
     }
 }
@@ -82,24 +93,30 @@ impl WindowConfig {
 }
 
 /// Per-frame body data of a motion, precomputed once (struct of arrays: frame-major
-/// `BODY_COUNT` entries per frame): world positions (metres) and rotations of every body, and
-/// the root's ground-plane position and heading yaw.
+/// `BODY_COUNT` entries per frame): world positions (metres), linear velocities (m/s, central
+/// differences) and rotations of every body, and the root's ground-plane position and heading
+/// yaw.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MotionFeatures {
     pub name: String,
     positions: Vec<Vec3>,
+    velocities: Vec<Vec3>,
     rotations: Vec<Quat>,
     root: Vec<Vec3>,
     yaw: Vec<f32>,
 }
 
 impl MotionFeatures {
-    /// Body data of `poses` on `character`.
+    /// Body data of `poses`, played at `fps`, on `character`.
     pub fn new(
         name: &str,
         character: &Character,
         poses: &[Pose],
+        fps: f32,
     ) -> Result<MotionFeatures, AlignError> {
+        if !(fps.is_finite() && fps > 0.0) {
+            return Err(AlignError::BadRate(fps));
+        }
         if let Some(frame) = poses.iter().position(|p| !p.is_finite()) {
             return Err(AlignError::NonFinite {
                 what: name.to_string(),
@@ -109,6 +126,7 @@ impl MotionFeatures {
         let mut f = MotionFeatures {
             name: name.to_string(),
             positions: Vec::with_capacity(poses.len() * BODY_COUNT),
+            velocities: Vec::with_capacity(poses.len() * BODY_COUNT),
             rotations: Vec::with_capacity(poses.len() * BODY_COUNT),
             root: Vec::with_capacity(poses.len()),
             yaw: Vec::with_capacity(poses.len()),
@@ -121,6 +139,15 @@ impl MotionFeatures {
             f.root
                 .push(Vec3::new(pose.root_position.x, 0.0, pose.root_position.z));
             f.yaw.push(heading_yaw(pose.rotations[0]));
+        }
+        let n = poses.len();
+        for i in 0..n {
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            let dt = (b - a).max(1) as f32 / fps;
+            for body in 0..BODY_COUNT {
+                let d = f.positions[b * BODY_COUNT + body] - f.positions[a * BODY_COUNT + body];
+                f.velocities.push(d / dt);
+            }
         }
         Ok(f)
     }
@@ -138,20 +165,24 @@ impl MotionFeatures {
         (i, if last == 0 { 0.0 } else { f - i as f32 })
     }
 
-    /// Every body's position and rotation at frame `f` (interpolated between frames).
-    fn frame(&self, f: f32) -> ([Vec3; BODY_COUNT], [Quat; BODY_COUNT]) {
+    /// Every body's position, velocity and rotation at frame `f` (interpolated between frames).
+    fn frame(&self, f: f32) -> BodyFrame {
         let (i, u) = self.at(f);
         let a = i * BODY_COUNT;
-        let p: [Vec3; BODY_COUNT] = std::array::from_fn(|b| self.positions[a + b]);
-        let q: [Quat; BODY_COUNT] = std::array::from_fn(|b| self.rotations[a + b]);
-        if u == 0.0 {
-            return (p, q);
+        let mut out = BodyFrame {
+            positions: std::array::from_fn(|b| self.positions[a + b]),
+            velocities: std::array::from_fn(|b| self.velocities[a + b]),
+            rotations: std::array::from_fn(|b| self.rotations[a + b]),
+        };
+        if u != 0.0 {
+            let c = (i + 1).min(self.frames() - 1) * BODY_COUNT;
+            for b in 0..BODY_COUNT {
+                out.positions[b] = out.positions[b].lerp(self.positions[c + b], u);
+                out.velocities[b] = out.velocities[b].lerp(self.velocities[c + b], u);
+                out.rotations[b] = out.rotations[b].slerp(self.rotations[c + b], u);
+            }
         }
-        let c = (i + 1).min(self.frames() - 1) * BODY_COUNT;
-        (
-            std::array::from_fn(|b| p[b].lerp(self.positions[c + b], u)),
-            std::array::from_fn(|b| q[b].slerp(self.rotations[c + b], u)),
-        )
+        out
     }
 
     /// The root's ground-plane position and heading yaw at frame `f` (interpolated).
@@ -163,6 +194,13 @@ impl MotionFeatures {
             (dyaw + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
         (self.root[i].lerp(self.root[j], u), self.yaw[i] + u * dyaw)
     }
+}
+
+/// Every body's data at one (possibly fractional) frame.
+struct BodyFrame {
+    positions: [Vec3; BODY_COUNT],
+    velocities: [Vec3; BODY_COUNT],
+    rotations: [Quat; BODY_COUNT],
 }
 
 /// A turn about +Y and a shift on the ground: how a clip is placed onto a simulation.
@@ -203,13 +241,15 @@ pub fn window_error(
     let GroundTransform { turn, shift } = GroundTransform::between(s.anchor(fs), m.anchor(fm));
     let mut d = 0.0;
     for (i, w) in config.frame_weights.iter().enumerate() {
-        let (sp, sq) = s.frame(fs + i as f32);
-        let (mp, mq) = m.frame(fm + i as f32);
+        let a = s.frame(fs + i as f32);
+        let c = m.frame(fm + i as f32);
         let mut frame = 0.0;
         for b in 0..BODY_COUNT {
-            let pm = turn * mp[b] + shift;
-            frame += config.position_weights[b] * sp[b].distance(pm)
-                + config.angle_weights[b] * rotation_angle_between(sq[b], turn * mq[b]);
+            let pm = turn * c.positions[b] + shift;
+            frame += config.position_weights[b] * a.positions[b].distance(pm)
+                + config.velocity_weights[b] * a.velocities[b].distance(turn * c.velocities[b])
+                + config.angle_weights[b]
+                    * rotation_angle_between(a.rotations[b], turn * c.rotations[b]);
         }
         d += w * frame;
     }
@@ -301,23 +341,32 @@ pub const BFGS_MAX_BACKTRACKS: usize = 8;
 /// BFGS stops when an iteration gains less than this fraction of D.
 pub const BFGS_VALUE_TOLERANCE: f64 = 1e-4;
 
+/// Default rows without improvement before the early cut: with one, a reaction that matches
+/// only after the body has moved (a fall forward 0.8 s after a hit from behind) is cut off
+/// behind an unlucky row in between.
+pub const DEFAULT_PATIENCE: usize = 2;
+
 /// Knobs of [`optimised`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct SearchConfig {
     /// Grid step on both axes, frames.
     pub grid_step: usize,
-    /// Stop the grid when a whole row (one fs) brings no improvement.
+    /// Stop the grid when rows (one fs each) bring no improvement.
     pub early_cut: bool,
+    /// How many rows in a row must bring no improvement before the early cut (≥ 1).
+    pub patience: usize,
     /// Number of best grid points refined by BFGS.
     pub refined_starts: usize,
 }
 
 impl Default for SearchConfig {
-    /// The paper's grid of 10 frames, early cut on, the best grid point refined.
+    /// The paper's grid of 10 frames, early cut on after [`DEFAULT_PATIENCE`] rows, the best
+    /// grid point refined.
     fn default() -> Self {
         SearchConfig {
             grid_step: 10,
             early_cut: true,
+            patience: DEFAULT_PATIENCE,
             refined_starts: 1,
         }
     }
@@ -339,6 +388,7 @@ pub fn optimised(
     let step = search.grid_step.max(1);
     let mut grid: Vec<Alignment> = Vec::new();
     let mut best = f32::INFINITY;
+    let mut idle_rows = 0;
     let mut fs = fs_first;
     loop {
         let mut row_best = f32::INFINITY;
@@ -357,9 +407,13 @@ pub fn optimised(
             }
             fm = (fm + step).min(fm_last);
         }
-        let improved = row_best < best;
-        best = best.min(row_best);
-        if (search.early_cut && !improved) || fs == fs_last {
+        if row_best < best {
+            best = row_best;
+            idle_rows = 0;
+        } else {
+            idle_rows += 1;
+        }
+        if (search.early_cut && idle_rows >= search.patience.max(1)) || fs == fs_last {
             break;
         }
         fs = (fs + step).min(fs_last);

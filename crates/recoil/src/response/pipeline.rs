@@ -53,7 +53,10 @@ pub struct ResponderConfig {
     pub search: SearchConfig,
     /// The decision instant after contact, s (the lookahead starts here, or at fs if earlier).
     pub decision_s: f32,
-    /// fs is searched from contact to this long after it, s.
+    /// fs is searched from this long after contact, s: the hit must show before the
+    /// reaction takes over (fs = 0 would blend from the contact pose straight into a clip).
+    pub min_reaction_s: f32,
+    /// ... to this long after contact, s.
     pub search_span_s: f32,
     /// Gains of the lookahead controller.
     pub lookahead_gains: ControllerConfig,
@@ -63,6 +66,8 @@ pub struct ResponderConfig {
 
 /// Default decision instant after contact, s (the paper records features 0–0.2 s after).
 pub const DEFAULT_DECISION_S: f32 = 0.2;
+/// Default shortest reaction time, s (3 frames at 30 fps).
+pub const DEFAULT_MIN_REACTION_S: f32 = 0.1;
 /// Default fs search span after contact, s.
 pub const DEFAULT_SEARCH_SPAN_S: f32 = 0.8;
 
@@ -73,6 +78,7 @@ impl Default for ResponderConfig {
             window: WindowConfig::default(),
             search: SearchConfig::default(),
             decision_s: DEFAULT_DECISION_S,
+            min_reaction_s: DEFAULT_MIN_REACTION_S,
             search_span_s: DEFAULT_SEARCH_SPAN_S,
             lookahead_gains: ControllerConfig::tracking(),
             with_exhaustive: false,
@@ -173,13 +179,19 @@ impl Responder {
         let clips = library
             .entries
             .iter()
-            .map(|e| MotionFeatures::new(&e.name, &library.character, e.clip.poses()))
+            .map(|e| MotionFeatures::new(&e.name, &library.character, e.clip.poses(), e.clip.fps()))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Responder {
             library,
             config,
             clips,
         })
+    }
+
+    /// The simulation frames (after contact, at `fps`) searched for fs.
+    fn fs_span(&self, fps: f32) -> std::ops::RangeInclusive<usize> {
+        let frames = |s: f32| (s * fps).round() as usize;
+        frames(self.config.min_reaction_s)..=frames(self.config.search_span_s)
     }
 
     /// The full response to `scenario`, choosing among `selector`'s candidates.
@@ -218,7 +230,7 @@ impl Responder {
 
         let t = Instant::now();
         let poses: Vec<Pose> = pass1.track.frames.iter().map(|f| f.pose).collect();
-        let track = MotionFeatures::new("simulation", c, &poses)?;
+        let track = MotionFeatures::new("simulation", c, &poses, fps)?;
         timings.features = ms(t);
 
         let t = Instant::now();
@@ -229,14 +241,14 @@ impl Responder {
         }
 
         let t = Instant::now();
-        let span_frames = (self.config.search_span_s * fps).round() as usize;
+        let span = self.fs_span(fps);
         let mut best: Option<Alignment> = None;
         for &k in &candidates {
             let a = optimised(
                 &track,
                 &self.clips[k],
                 k,
-                0..=span_frames,
+                span.clone(),
                 &self.config.window,
                 &self.config.search,
             )?;
@@ -247,7 +259,7 @@ impl Responder {
         let best = best.ok_or(ResponseError::NoCandidates)?;
         timings.align = ms(t);
         let exhaustive_best = if self.config.with_exhaustive {
-            exhaustive(&track, &self.clips, 0..=span_frames, &self.config.window)?
+            exhaustive(&track, &self.clips, span, &self.config.window)?
                 .into_iter()
                 .min_by(|a, b| a.error.total_cmp(&b.error))
         } else {
@@ -277,7 +289,7 @@ impl Responder {
         // Final blend over [fs, fs + W] into the aligned clip, then the clip.
         let t = Instant::now();
         let simulated: Vec<Pose> = pass2.track.frames.iter().map(|f| f.pose).collect();
-        let sim_features = MotionFeatures::new("lookahead", c, &simulated)?;
+        let sim_features = MotionFeatures::new("lookahead", c, &simulated, fps)?;
         let clip_features = &self.clips[best.clip];
         let place =
             GroundTransform::between(sim_features.anchor(best.fs), clip_features.anchor(best.fm));
@@ -335,8 +347,8 @@ impl Responder {
             return Ok(None);
         }
         let poses: Vec<Pose> = pass1.track.frames.iter().map(|f| f.pose).collect();
-        let track = MotionFeatures::new("simulation", &lib.character, &poses)?;
-        let span = 0..=(self.config.search_span_s * fps).round() as usize;
+        let track = MotionFeatures::new("simulation", &lib.character, &poses, fps)?;
+        let span = self.fs_span(fps);
         let t = Instant::now();
         let ex = exhaustive(&track, &self.clips, span.clone(), &self.config.window)?
             .into_iter()
