@@ -17,6 +17,9 @@ const DEMO_PHASE_S: f32 = 0.3;
 /// Panels in `recoil simulate`'s filmstrip.
 const SIMULATION_PANELS: usize = 8;
 use recoil::{Body, Character};
+
+mod experiment;
+mod learn;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -120,6 +123,8 @@ enum Command {
         /// Folder for response.bvh, filmstrip.png and report.json.
         #[arg(long, value_name = "DIR", default_value = "out/demo")]
         out: PathBuf,
+        #[command(flatten)]
+        choice: ChoiceArgs,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -128,6 +133,8 @@ enum Command {
     Respond {
         #[command(flatten)]
         scenario: ScenarioArgs,
+        #[command(flatten)]
+        choice: ChoiceArgs,
         /// Folder for response.bvh, filmstrip.png and report.json.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
@@ -142,9 +149,69 @@ enum Command {
         scenarios: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Scenario distribution: walk, idle or mixed.
+        #[arg(long, default_value = "walk", value_parser = ["walk", "idle", "mixed"])]
+        base: String,
+        #[command(flatten)]
+        choice: ChoiceArgs,
         #[arg(long)]
         json: bool,
     },
+    /// Label random scenarios for training: pass 1, features, exhaustive search over every
+    /// entry. Parallel, resumable (--resume), shardable (--shard i/n).
+    Generate {
+        /// Scenarios to draw (misses are recorded as misses).
+        #[arg(long)]
+        count: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Base motion of the scenarios: walk or idle.
+        #[arg(long, default_value = "walk", value_parser = ["walk", "idle", "mixed"])]
+        base: String,
+        /// An opponent's punch instead of balls.
+        #[arg(long)]
+        opponent: bool,
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// Only the scenarios with index % n == i.
+        #[arg(long, default_value = "0/1", value_name = "i/n")]
+        shard: String,
+        /// Continue an interrupted run of the same arguments.
+        #[arg(long)]
+        resume: bool,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Merge or describe datasets.
+    #[command(subcommand)]
+    Dataset(DatasetCommand),
+    /// Train the SVM (hyper-parameters by cross-validation) on a dataset.
+    Train {
+        #[arg(long, value_name = "FILE")]
+        data: PathBuf,
+        /// The feature vector: small or full.
+        #[arg(long, default_value = "full")]
+        features: recoil::response::features::FeatureSet,
+        #[arg(long, value_name = "MODEL")]
+        out: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Accuracy and regret of a model on a dataset (default: the shipped model).
+    Evaluate {
+        #[arg(long, value_name = "MODEL")]
+        model: Option<PathBuf>,
+        #[arg(long, value_name = "FILE")]
+        data: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The paper's experiments.
+    #[command(subcommand)]
+    Experiment(ExperimentCommand),
     /// Simulate many random impacts and count failures (NaN, explosions, sunk bodies, misses).
     Stress {
         /// Number of random impacts.
@@ -159,6 +226,116 @@ enum Command {
 }
 
 /// The scenario flags of `recoil simulate` and `recoil respond`.
+#[derive(Subcommand)]
+enum DatasetCommand {
+    /// Join shards (or runs of other seeds) into one file; refuses mismatched versions,
+    /// libraries, settings or distributions, and scenarios present twice.
+    Merge {
+        /// The files to join.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Rows, hits and misses, and the rows per label.
+    Info {
+        file: PathBuf,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum ExperimentCommand {
+    /// The paper's accuracy experiment: {500, 5500} training examples × {small, full}
+    /// vector, per strategy, walk → idle, opponent impacts, with the regret of every cell;
+    /// writes the table as JSON and PNG and the Figure 3 scatter plots.
+    Accuracy {
+        /// Folder for the generated datasets (reused when present) and the figures.
+        #[arg(long, value_name = "DIR", default_value = "out/experiment")]
+        out: PathBuf,
+        /// Training examples of the large cells (the paper: 5500).
+        #[arg(long, default_value_t = 5500)]
+        train: usize,
+        /// Training examples of the small cells (the paper: 500).
+        #[arg(long, default_value_t = 500)]
+        small_train: usize,
+        /// Held-out labelled scenarios of each test set.
+        #[arg(long, default_value_t = 600)]
+        test: usize,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Greedy forward selection of the small vector's terms (cross-validated k-NN accuracy).
+    SelectFeatures {
+        /// A labelled dataset.
+        #[arg(long, value_name = "FILE")]
+        data: PathBuf,
+        /// Terms to choose.
+        #[arg(long, default_value_t = 20)]
+        size: usize,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// How the reaction entry is selected.
+#[derive(clap::Args)]
+struct ChoiceArgs {
+    /// SVM model file (default: the shipped model, assets/models/default.svm).
+    #[arg(long, value_name = "MODEL")]
+    model: Option<PathBuf>,
+    /// Align the classifier's k best entries and keep the best (1: the paper's top-1).
+    #[arg(long, default_value_t = 1)]
+    top_k: usize,
+    /// No classifier: align every entry (exhaustive clip choice with fast alignment).
+    #[arg(long, conflicts_with_all = ["model", "top_k"])]
+    all_entries: bool,
+}
+
+/// A selector as the flags say (the model, if any, lives in `model`).
+enum Choice {
+    All(recoil::response::AllEntries),
+    Svm(Box<recoil::response::classify::svm::SvmModel>, usize),
+}
+
+impl ChoiceArgs {
+    fn choice(&self, library: &Library) -> Result<Choice> {
+        if self.all_entries {
+            return Ok(Choice::All(recoil::response::AllEntries));
+        }
+        Ok(Choice::Svm(
+            Box::new(learn::load_model(library, self.model.as_deref())?),
+            self.top_k,
+        ))
+    }
+}
+
+impl Choice {
+    fn with<T>(&self, f: impl FnOnce(&dyn recoil::response::Selector) -> T) -> T {
+        match self {
+            Choice::All(a) => f(a),
+            Choice::Svm(m, k) => f(&recoil::response::classify::ClassifierSelector {
+                classifier: m.as_ref(),
+                top_k: *k,
+            }),
+        }
+    }
+
+    fn name(&self) -> String {
+        match self {
+            Choice::All(_) => "all entries".to_string(),
+            Choice::Svm(_, k) => format!("svm top-{k}"),
+        }
+    }
+}
+
 #[derive(clap::Args)]
 struct ScenarioArgs {
     /// Base motion: walk or idle.
@@ -190,7 +367,7 @@ impl ScenarioArgs {
         };
         let phase = self
             .phase
-            .unwrap_or_else(|| recoil::physics::simulate::random_phase(library, base, self.seed));
+            .unwrap_or_else(|| recoil::training::scenario::random_phase(library, base, self.seed));
         Ok(Scenario {
             base,
             phase,
@@ -298,24 +475,75 @@ fn run(cli: Cli) -> Result<()> {
             out,
             json,
         } => cmd_simulate(&library, &scenario.scenario(&library)?, seconds, &out, json),
-        Command::Demo { out, json } => {
+        Command::Demo { out, choice, json } => {
             let scenario = Scenario {
                 base: BaseKind::Walk,
                 phase: DEMO_PHASE_S,
                 impact: Impact::Ball(Ball::default()),
             };
-            cmd_respond(&library, &scenario, &out, json)
+            cmd_respond(&library, &scenario, &choice.choice(&library)?, &out, json)
         }
         Command::Respond {
             scenario,
+            choice,
             out,
             json,
-        } => cmd_respond(&library, &scenario.scenario(&library)?, &out, json),
+        } => cmd_respond(
+            &library,
+            &scenario.scenario(&library)?,
+            &choice.choice(&library)?,
+            &out,
+            json,
+        ),
         Command::Bench {
             scenarios,
             seed,
+            base,
+            choice,
             json,
-        } => cmd_bench(&library, scenarios, seed, json),
+        } => cmd_bench(
+            &library,
+            scenarios,
+            seed,
+            &learn::distribution(&base, false)?,
+            &choice.choice(&library)?,
+            json,
+        ),
+        Command::Generate {
+            count,
+            seed,
+            base,
+            opponent,
+            out,
+            shard,
+            resume,
+            json,
+        } => learn::cmd_generate(
+            &library, count, seed, &base, opponent, &out, &shard, resume, json,
+        ),
+        Command::Dataset(DatasetCommand::Merge { files, out, json }) => {
+            learn::cmd_merge(&files, &out, json)
+        }
+        Command::Dataset(DatasetCommand::Info { file, json }) => learn::cmd_info(&file, json),
+        Command::Train {
+            data,
+            features,
+            out,
+            json,
+        } => learn::cmd_train(&library, &data, features, &out, json),
+        Command::Evaluate { model, data, json } => {
+            learn::cmd_evaluate(&library, model.as_deref(), &data, json)
+        }
+        Command::Experiment(ExperimentCommand::Accuracy {
+            out,
+            train,
+            small_train,
+            test,
+            json,
+        }) => experiment::cmd_accuracy(&library, &out, train, small_train, test, json),
+        Command::Experiment(ExperimentCommand::SelectFeatures { data, size, json }) => {
+            experiment::cmd_select(&library, &data, size, json)
+        }
         Command::Stress {
             impacts,
             seed,
@@ -440,7 +668,7 @@ fn cmd_stress(library: &Library, impacts: usize, seed: u64, json: bool) -> Resul
     let r = stress(
         library,
         impacts,
-        seed,
+        &|i| recoil::training::scenario::random_scenario(library, seed, i),
         &SimulationConfig::default(),
         &|| bar.inc(1),
     )?;
@@ -465,14 +693,20 @@ fn cmd_stress(library: &Library, impacts: usize, seed: u64, json: bool) -> Resul
     })
 }
 
-fn cmd_respond(library: &Library, scenario: &Scenario, out: &Path, json: bool) -> Result<()> {
-    use recoil::response::{AllEntries, Responder, ResponderConfig};
+fn cmd_respond(
+    library: &Library,
+    scenario: &Scenario,
+    choice: &Choice,
+    out: &Path,
+    json: bool,
+) -> Result<()> {
+    use recoil::response::{Responder, ResponderConfig};
     let config = ResponderConfig {
         with_exhaustive: true,
         ..ResponderConfig::default()
     };
     let responder = Responder::new(library.clone(), config)?;
-    let response = responder.respond(scenario, &AllEntries)?;
+    let response = choice.with(|s| responder.respond(scenario, s))?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let fps = response.motion.fps();
     let all: Vec<recoil::Pose> = response
@@ -519,7 +753,7 @@ fn cmd_respond(library: &Library, scenario: &Scenario, out: &Path, json: bool) -
             recoil::render::Panel {
                 pose: whole.poses()[f],
                 label: format!("{stage} {:.2} s", f as f32 / fps),
-                props: Vec::new(),
+                props: response.striker.get(f).cloned().unwrap_or_default(),
             }
         })
         .collect();
@@ -561,7 +795,9 @@ fn cmd_respond(library: &Library, scenario: &Scenario, out: &Path, json: bool) -
             json!({"entry": entry.name, "mirrored": entry.mirrored, "fs": e.fs, "fm": e.fm, "error": e.error})
         }),
         "regret": regret,
-        "timings_ms": {"physics": t.physics, "features": t.features, "classify": t.classify, "align": t.align, "blend": t.blend, "total": t.total},
+        "selection": choice.name(),
+        "votes": reaction.votes.iter().take(5).map(|(k, v)| json!({"entry": library.entry_names()[*k], "votes": v})).collect::<Vec<_>>(),
+        "timings_ms": {"physics": t.physics, "features": t.features, "classify": t.classify, "align": t.align, "blend": t.blend, "total": t.total, "exhaustive": t.exhaustive},
         "frames": whole.frame_count(),
     });
     write_file(
@@ -609,7 +845,14 @@ fn quantile(values: &[f64], q: f64) -> f64 {
     }
 }
 
-fn cmd_bench(library: &Library, scenarios: usize, seed: u64, json: bool) -> Result<()> {
+fn cmd_bench(
+    library: &Library,
+    scenarios: usize,
+    seed: u64,
+    distribution: &recoil::training::scenario::ScenarioDistribution,
+    choice: &Choice,
+    json: bool,
+) -> Result<()> {
     use recoil::response::{Responder, ResponderConfig};
     let responder = Responder::new(library.clone(), ResponderConfig::default())?;
     let bar = indicatif::ProgressBar::new(scenarios as u64);
@@ -618,8 +861,8 @@ fn cmd_bench(library: &Library, scenarios: usize, seed: u64, json: bool) -> Resu
     }
     let mut rows = Vec::new();
     for i in 0..scenarios as u64 {
-        let scenario = recoil::physics::simulate::random_scenario(library, seed, i);
-        if let Some(c) = responder.compare_searches(&scenario)? {
+        let scenario = distribution.sample(library, seed, i);
+        if let Some(c) = choice.with(|s| responder.compare_searches(&scenario, s))? {
             rows.push(c);
         }
         bar.inc(1);
@@ -655,7 +898,7 @@ fn cmd_bench(library: &Library, scenarios: usize, seed: u64, json: bool) -> Resu
         })
         .collect();
     let all: Vec<_> = rows.iter().collect();
-    let value = json!({"scenarios": scenarios, "hits": rows.len(), "per_strategy": per_strategy, "overall": summary(&all)});
+    let value = json!({"scenarios": scenarios, "selection": choice.name(), "hits": rows.len(), "per_strategy": per_strategy, "overall": summary(&all)});
     report(json, value.clone(), || {
         let mut text = format!(
             "{:<14} {:>4} {:>14} {:>14} {:>9} {:>9}\n",

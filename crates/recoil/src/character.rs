@@ -3,14 +3,14 @@
 //! [conventions](crate#conventions).
 
 use glam::{Mat3, Quat, Vec3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Number of bodies (and of joints, counting the 6-DOF root as the pelvis' joint).
 pub const BODY_COUNT: usize = 14;
 
 /// One of the character's 14 rigid bodies. Body `b`'s parent joint is [`Body::joint_name`];
 /// the numeric order is the interface order of poses, JSON and BVH export.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[repr(usize)]
 pub enum Body {

@@ -41,8 +41,10 @@ pub mod error;
 pub mod library;
 pub mod motion;
 pub mod physics;
+pub mod plots;
 pub mod render;
 pub mod response;
+pub mod training;
 
 pub use character::{BODY_COUNT, Body, Character};
 pub use error::Error;

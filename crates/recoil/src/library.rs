@@ -25,6 +25,18 @@ pub enum Strategy {
 }
 
 impl Strategy {
+    /// Every strategy, in declaration order.
+    pub const ALL: [Strategy; 8] = [
+        Strategy::StepForward,
+        Strategy::StepsForward,
+        Strategy::ForwardRoll,
+        Strategy::SideStep,
+        Strategy::StepBack,
+        Strategy::StepsBack,
+        Strategy::FallBack,
+        Strategy::FallForward,
+    ];
+
     /// The snake_case name used in manifests and JSON.
     pub fn name(self) -> &'static str {
         match self {
@@ -340,6 +352,48 @@ impl Library {
             base_motions,
             opponent_motions,
         })
+    }
+
+    /// A fingerprint of the reaction entries (names, mirrors, strategies and every pose's
+    /// bits, FNV-1a): datasets and models made on another library refuse to load.
+    pub fn fingerprint(&self) -> String {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let mut eat = |bytes: &[u8]| {
+            for b in bytes {
+                h ^= *b as u64;
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        for e in &self.entries {
+            eat(e.name.as_bytes());
+            eat(&[u8::from(e.mirrored), e.strategy as u8]);
+            eat(&e.clip.fps().to_le_bytes());
+            for p in e.clip.poses() {
+                for x in p.root_position.to_array() {
+                    eat(&x.to_le_bytes());
+                }
+                for q in &p.rotations {
+                    for x in q.to_array() {
+                        eat(&x.to_le_bytes());
+                    }
+                }
+            }
+        }
+        format!("{h:016x}")
+    }
+
+    /// Display names of the entries, in order (`name` or `name (mirrored)`).
+    pub fn entry_names(&self) -> Vec<String> {
+        self.entries
+            .iter()
+            .map(|e| {
+                if e.mirrored {
+                    format!("{} (mirrored)", e.name)
+                } else {
+                    e.name.clone()
+                }
+            })
+            .collect()
     }
 
     /// The entry `name` in the given mirror.

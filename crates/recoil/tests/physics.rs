@@ -3,10 +3,9 @@
 use recoil::library::BaseKind;
 use recoil::motion::pose::rotation_angle_between;
 use recoil::physics::impact::ScenarioError;
-use recoil::physics::simulate::{
-    Scenario, SimulationConfig, SimulationError, random_scenario, simulate,
-};
+use recoil::physics::simulate::{Scenario, SimulationConfig, SimulationError, simulate};
 use recoil::physics::{Ball, Controller, ControllerConfig, Impact, Opponent, PhysicsConfig, World};
+use recoil::training::scenario::random_scenario;
 use recoil::{Body, Library};
 use std::sync::OnceLock;
 

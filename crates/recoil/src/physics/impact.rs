@@ -7,7 +7,7 @@ use crate::physics::ragdoll::{GROUP_GROUND, GROUP_RAGDOLL, GROUP_STRIKER, World}
 use glam::Vec3;
 use rapier3d::parry::query::ShapeCastOptions;
 use rapier3d::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::ops::RangeInclusive;
 
 /// A scenario value outside what the simulation accepts.
@@ -61,7 +61,7 @@ const LAUNCH_ITERATIONS: usize = 12;
 /// `launch_azimuth` degrees around its heading (0: straight ahead, 90: its left), at
 /// `launch_height` above the ground; the velocity, of magnitude `speed`, is chosen so the ball
 /// reaches the target body's predicted centre of mass under gravity.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Ball {
     /// kg.
     pub mass: f32,

@@ -10,7 +10,7 @@ use crate::physics::ragdoll::{GROUP_RAGDOLL, GROUP_STRIKER, World, shape_collide
 use glam::{Quat, Vec3};
 use rapier3d::parry::query::ShapeCastOptions;
 use rapier3d::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The opponent's bodies that collide: both arms.
 pub const STRIKING_BODIES: [Body; 4] = [
@@ -26,7 +26,7 @@ pub const FIST: Body = Body::ForearmR;
 pub const REACH_WINDOW_S: (f32, f32) = (0.7, 1.6);
 
 /// Where the opponent stands and what it aims at.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Opponent {
     /// Degrees around the target's heading at the moment of the punch (0: in front of it).
     pub azimuth: f32,

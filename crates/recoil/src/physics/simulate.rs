@@ -14,11 +14,10 @@ use crate::physics::impact::{
 use crate::physics::opponent::{Opponent, OpponentRig};
 use crate::physics::ragdoll::{PhysicsConfig, World};
 use crate::physics::track::{Track, TrackFrame};
-use rand::{RngExt, SeedableRng};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What hits the character.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Impact {
     /// A thrown ball.
@@ -39,7 +38,7 @@ impl Impact {
 
 /// What happens: a base motion, the time into it at which the impact starts (the ball's
 /// launch, the opponent's first frame), the impact.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Scenario {
     pub base: BaseKind,
     /// Seconds into the base motion at the start.
@@ -461,72 +460,6 @@ fn check_health(world: &World, character: &Character, health: &mut Health) {
     health.sunk |= health.lowest_point < -SUNK_DEPTH;
 }
 
-/// Ranges of the training distribution of random impacts.
-pub const RANDOM_SPEED: std::ops::Range<f32> = 3.0..15.0;
-/// Launch heights of random impacts, m.
-pub const RANDOM_HEIGHT: std::ops::Range<f32> = 0.5..1.8;
-/// Ball masses of random impacts, kg.
-pub const RANDOM_MASS: std::ops::Range<f32> = 2.0..10.0;
-/// Ball radii of random impacts, m.
-pub const RANDOM_RADIUS: std::ops::Range<f32> = 0.08..0.15;
-/// Random launches leave at least this much of the base motion to fly in, s.
-pub const RANDOM_PHASE_MARGIN_S: f32 = 1.0;
-
-/// Fraction of a throw's flat-ground range (v²/g) that random launches stand off, plus
-/// [`RANDOM_MIN_DISTANCE`]: slow balls are thrown from close by, so every ball can arrive.
-pub const RANDOM_RANGE_FRACTION: f32 = 0.6;
-/// Closest random launch, m.
-pub const RANDOM_MIN_DISTANCE: f32 = 0.6;
-
-/// Launch distance of a random throw at `speed` (m/s): reachable, at most the default.
-pub fn launch_distance_for(speed: f32) -> f32 {
-    (RANDOM_MIN_DISTANCE + RANDOM_RANGE_FRACTION * speed * speed / 9.81)
-        .min(crate::physics::impact::DEFAULT_BALL_DISTANCE)
-}
-
-/// A random launch time into `base`, leaving [`RANDOM_PHASE_MARGIN_S`] of it to fly in.
-fn phase_in(library: &Library, base: BaseKind, rng: &mut rand_chacha::ChaCha8Rng) -> f32 {
-    let duration = library.base(base).map_or(0.0, |m| m.clip.duration());
-    rng.random_range(0.0..(duration - RANDOM_PHASE_MARGIN_S).max(1e-3))
-}
-
-/// A random launch time into `base` drawn from `seed`.
-pub fn random_phase(library: &Library, base: BaseKind, seed: u64) -> f32 {
-    phase_in(
-        library,
-        base,
-        &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
-    )
-}
-
-/// A random scenario of the training distribution: speed 3–15 m/s, any azimuth, launch height
-/// 0.5–1.8 m, any target body, walk or idle, ball 2–10 kg; the `index`-th of the stream `seed`.
-pub fn random_scenario(library: &Library, seed: u64, index: u64) -> Scenario {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(index);
-    let base = if rng.random_bool(0.5) {
-        BaseKind::Walk
-    } else {
-        BaseKind::Idle
-    };
-    let phase = phase_in(library, base, &mut rng);
-    let speed = rng.random_range(RANDOM_SPEED);
-    let ball = Ball {
-        mass: rng.random_range(RANDOM_MASS),
-        radius: rng.random_range(RANDOM_RADIUS),
-        speed,
-        launch_azimuth: rng.random_range(-180.0..180.0),
-        launch_height: rng.random_range(RANDOM_HEIGHT),
-        launch_distance: launch_distance_for(speed),
-        target: Body::ALL[rng.random_range(0..BODY_COUNT)],
-    };
-    Scenario {
-        base,
-        phase,
-        impact: Impact::Ball(ball),
-    }
-}
-
 /// Counts over many random impacts ([`stress`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct StressReport {
@@ -543,12 +476,12 @@ pub struct StressReport {
     pub lowest_point: f32,
 }
 
-/// Simulates `count` random scenarios of the stream `seed` ([`random_scenario`]) in parallel
-/// (rayon), calling `progress` after each. Deterministic: the counts depend only on the seed.
+/// Simulates the scenarios `sample(0..count)` in parallel (rayon), calling `progress` after
+/// each. Deterministic when `sample` is.
 pub fn stress(
     library: &Library,
     count: usize,
-    seed: u64,
+    sample: &(dyn Fn(u64) -> Scenario + Sync),
     config: &SimulationConfig,
     progress: &(dyn Fn() + Sync),
 ) -> Result<StressReport, SimulationError> {
@@ -556,7 +489,7 @@ pub fn stress(
     let results: Vec<(Health, bool, f32, f64)> = (0..count as u64)
         .into_par_iter()
         .map(|i| {
-            let scenario = random_scenario(library, seed, i);
+            let scenario = sample(i);
             let start = std::time::Instant::now();
             let sim = simulate(library, &scenario, config)?;
             let cost = start.elapsed().as_secs_f64();

@@ -4,7 +4,7 @@
 //! D(fs, fm) = Σ_{i<W} w_i Σ_b ( w_p,b ‖p_b(S, fs+i) − p_b(M', fm+i)‖ + w_θ,b ∠(θ_b(S, fs+i), θ_b(M', fm+i)) )
 //! where M' is M moved on the ground plane and turned about +Y so that its root at fm lies on
 //! the simulation's root at fs, facing the same way. Frames may be fractional: body data is
-//! interpolated between frames (positions linearly, rotations by slerp).
+//! interpolated between frames (positions linearly, rotations by normalised lerp).
 //!
 //! - [`exhaustive`]: every fs × fm (the Zordan et al. 2005 search and the offline labeller).
 //! - [`optimised`]: the paper's §4.2 — a sparse grid visited with fs early first, cut when a
@@ -16,7 +16,7 @@ use crate::motion::pose::rotation_angle_between;
 use crate::motion::{Pose, forward_kinematics};
 use crate::response::bfgs::{BfgsConfig, minimize};
 use glam::{Quat, Vec3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Why an alignment cannot be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -165,24 +165,22 @@ impl MotionFeatures {
         (i, if last == 0 { 0.0 } else { f - i as f32 })
     }
 
-    /// Every body's position, velocity and rotation at frame `f` (interpolated between frames).
-    fn frame(&self, f: f32) -> BodyFrame {
-        let (i, u) = self.at(f);
-        let a = i * BODY_COUNT;
-        let mut out = BodyFrame {
-            positions: std::array::from_fn(|b| self.positions[a + b]),
-            velocities: std::array::from_fn(|b| self.velocities[a + b]),
-            rotations: std::array::from_fn(|b| self.rotations[a + b]),
-        };
-        if u != 0.0 {
-            let c = (i + 1).min(self.frames() - 1) * BODY_COUNT;
-            for b in 0..BODY_COUNT {
-                out.positions[b] = out.positions[b].lerp(self.positions[c + b], u);
-                out.velocities[b] = out.velocities[b].lerp(self.velocities[c + b], u);
-                out.rotations[b] = out.rotations[b].slerp(self.rotations[c + b], u);
-            }
+    /// Body `b`'s position, velocity and rotation at frame `i` + `u` (0 ≤ u < 1, from
+    /// [`MotionFeatures::at`]): linear interpolation, rotations normalised-lerped (within a
+    /// frame the two rotations differ by a few degrees, where nlerp and slerp agree to 1e-4 rad).
+    #[inline]
+    fn body(&self, i: usize, u: f32, b: usize) -> (Vec3, Vec3, Quat) {
+        let a = i * BODY_COUNT + b;
+        let (p, v, q) = (self.positions[a], self.velocities[a], self.rotations[a]);
+        if u == 0.0 {
+            return (p, v, q);
         }
-        out
+        let c = a + BODY_COUNT;
+        (
+            p.lerp(self.positions[c], u),
+            v.lerp(self.velocities[c], u),
+            q.lerp(self.rotations[c], u),
+        )
     }
 
     /// The root's ground-plane position and heading yaw at frame `f` (interpolated).
@@ -194,13 +192,6 @@ impl MotionFeatures {
             (dyaw + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
         (self.root[i].lerp(self.root[j], u), self.yaw[i] + u * dyaw)
     }
-}
-
-/// Every body's data at one (possibly fractional) frame.
-struct BodyFrame {
-    positions: [Vec3; BODY_COUNT],
-    velocities: [Vec3; BODY_COUNT],
-    rotations: [Quat; BODY_COUNT],
 }
 
 /// A turn about +Y and a shift on the ground: how a clip is placed onto a simulation.
@@ -241,15 +232,15 @@ pub fn window_error(
     let GroundTransform { turn, shift } = GroundTransform::between(s.anchor(fs), m.anchor(fm));
     let mut d = 0.0;
     for (i, w) in config.frame_weights.iter().enumerate() {
-        let a = s.frame(fs + i as f32);
-        let c = m.frame(fm + i as f32);
+        let (si, su) = s.at(fs + i as f32);
+        let (mi, mu) = m.at(fm + i as f32);
         let mut frame = 0.0;
         for b in 0..BODY_COUNT {
-            let pm = turn * c.positions[b] + shift;
-            frame += config.position_weights[b] * a.positions[b].distance(pm)
-                + config.velocity_weights[b] * a.velocities[b].distance(turn * c.velocities[b])
-                + config.angle_weights[b]
-                    * rotation_angle_between(a.rotations[b], turn * c.rotations[b]);
+            let (sp, sv, sq) = s.body(si, su, b);
+            let (mp, mv, mq) = m.body(mi, mu, b);
+            frame += config.position_weights[b] * sp.distance(turn * mp + shift)
+                + config.velocity_weights[b] * sv.distance(turn * mv)
+                + config.angle_weights[b] * rotation_angle_between(sq, turn * mq);
         }
         d += w * frame;
     }
@@ -257,7 +248,7 @@ pub fn window_error(
 }
 
 /// The best alignment of one clip.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Alignment {
     /// Index of the clip among those searched.
     pub clip: usize,

@@ -5,9 +5,11 @@
 pub mod align;
 pub mod bfgs;
 pub mod blend;
+pub mod classify;
+pub mod features;
 pub mod pipeline;
 
 pub use pipeline::{
-    AllEntries, Reaction, Responder, ResponderConfig, Response, ResponseError, SearchComparison,
-    Selector,
+    AllEntries, Labelled, Reaction, Responder, ResponderConfig, Response, ResponseError,
+    SearchComparison, Selection, Selector,
 };

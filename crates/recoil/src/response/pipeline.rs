@@ -2,18 +2,21 @@
 //! (pass 1), selects a reaction entry, aligns it in time, rewinds to the decision instant and
 //! simulates on with the lookahead controller, then blends into the aligned clip.
 
+use crate::character::{Body, Shape};
 use crate::library::{Library, Strategy};
 use crate::motion::{Clip, ClipError, Pose};
 use crate::physics::controller::ControllerConfig;
 use crate::physics::simulate::{
-    ImpactInfo, Scenario, SimulationConfig, SimulationError, TargetPlan, simulate, simulate_with,
+    ImpactInfo, Scenario, Simulation, SimulationConfig, SimulationError, TargetPlan, simulate,
+    simulate_with,
 };
 use crate::response::align::{
     AlignError, Alignment, GroundTransform, MotionFeatures, SearchConfig, WindowConfig, exhaustive,
     optimised, window_error,
 };
 use crate::response::blend::eased;
-use serde::Serialize;
+use crate::response::features::{FeatureError, FeatureLayout};
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// Why a response could not be made.
@@ -27,20 +30,37 @@ pub enum ResponseError {
     Clip(#[from] ClipError),
     #[error("the selector offered no library entry")]
     NoCandidates,
+    #[error("the selector offered entry {0}, which the library does not have")]
+    BadCandidate(usize),
+    #[error(transparent)]
+    Features(#[from] FeatureError),
+}
+
+/// What a selector chose: the entries to align, best first, and the votes behind the choice.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Selection {
+    /// Indices into the library's entries.
+    pub candidates: Vec<usize>,
+    /// (entry, votes) for every entry that got any, most first (one-vs-one votes for the SVM).
+    pub votes: Vec<(usize, f32)>,
 }
 
 /// The selection step: which library entries to align (the classifier drops in here).
 pub trait Selector: Sync {
-    /// Indices into the library's entries to align against `track`.
-    fn candidates(&self, library: &Library, track: &MotionFeatures) -> Vec<usize>;
+    /// The entries of a library of `entries` entries to align, from the impact's full
+    /// feature vector ([`FeatureLayout::extract`]).
+    fn select(&self, features: &[f32], entries: usize) -> Selection;
 }
 
 /// Every entry (exhaustive clip choice with fast alignment: top-k = all).
 pub struct AllEntries;
 
 impl Selector for AllEntries {
-    fn candidates(&self, library: &Library, _track: &MotionFeatures) -> Vec<usize> {
-        (0..library.entries.len()).collect()
+    fn select(&self, _features: &[f32], entries: usize) -> Selection {
+        Selection {
+            candidates: (0..entries).collect(),
+            votes: Vec::new(),
+        }
     }
 }
 
@@ -62,6 +82,8 @@ pub struct ResponderConfig {
     pub lookahead_gains: ControllerConfig,
     /// Also run the exhaustive search, for the regret.
     pub with_exhaustive: bool,
+    /// The impact's feature vector handed to the selector.
+    pub features: FeatureLayout,
 }
 
 /// Default decision instant after contact, s (the paper records features 0–0.2 s after).
@@ -82,6 +104,7 @@ impl Default for ResponderConfig {
             search_span_s: DEFAULT_SEARCH_SPAN_S,
             lookahead_gains: ControllerConfig::tracking(),
             with_exhaustive: false,
+            features: FeatureLayout::default(),
         }
     }
 }
@@ -94,7 +117,10 @@ pub struct Timings {
     pub classify: f64,
     pub align: f64,
     pub blend: f64,
+    /// The whole response, without the diagnostic exhaustive search.
     pub total: f64,
+    /// The diagnostic exhaustive search ([`ResponderConfig::with_exhaustive`]; 0 without).
+    pub exhaustive: f64,
 }
 
 /// The chosen reaction.
@@ -112,6 +138,8 @@ pub struct Reaction {
     pub error: f32,
     /// The exhaustive optimum over every entry, when asked for.
     pub exhaustive: Option<Alignment>,
+    /// The selector's votes (empty for [`AllEntries`]).
+    pub votes: Vec<(usize, f32)>,
 }
 
 /// A response: the motion from contact on, at the clip rate, and how it was made.
@@ -126,6 +154,9 @@ pub struct Response {
     pub reaction: Option<Reaction>,
     /// Frame of `motion` where the blend into the clip starts, and where it ends.
     pub blend_frames: (usize, usize),
+    /// The striker's shapes (world frame) at every frame of `before` then `motion`, for
+    /// pictures; after the lookahead simulation ends the striker stays where it was last.
+    pub striker: Vec<Vec<Shape>>,
     pub timings: Timings,
 }
 
@@ -206,16 +237,11 @@ impl Responder {
         let mut timings = Timings::default();
         let window = self.config.window.window;
 
-        // Pass 1, long enough to search the span and fit a window after it.
         let t = Instant::now();
-        let mut sim_config = self.config.simulation.clone();
-        let fps = lib.base(scenario.base).map_or(30.0, |m| m.clip.fps());
-        sim_config.seconds = sim_config
-            .seconds
-            .max(self.config.search_span_s + (window + 1) as f32 / fps);
-        let pass1 = simulate(lib, scenario, &sim_config)?;
+        let (pass1, track) = self.pass1(scenario)?;
         timings.physics += ms(t);
-        let Some(impact) = pass1.impact else {
+        let fps = pass1.track.fps;
+        let (Some(impact), Some(track)) = (pass1.impact, track) else {
             let motion = Clip::new("response", fps, pass1.before.clone())?;
             timings.total = ms(start);
             return Ok(Response {
@@ -224,26 +250,31 @@ impl Responder {
                 motion,
                 reaction: None,
                 blend_frames: (0, 0),
+                striker: pass1.striker_path.clone(),
                 timings,
             });
         };
+        let poses: Vec<Pose> = pass1.track.frames.iter().map(|f| f.pose).collect();
 
         let t = Instant::now();
-        let poses: Vec<Pose> = pass1.track.frames.iter().map(|f| f.pose).collect();
-        let track = MotionFeatures::new("simulation", c, &poses, fps)?;
+        let features = self.config.features.extract(&pass1.track)?;
         timings.features = ms(t);
 
         let t = Instant::now();
-        let candidates = selector.candidates(lib, &track);
+        let selection = selector.select(&features, lib.entries.len());
         timings.classify = ms(t);
+        let candidates = &selection.candidates;
         if candidates.is_empty() {
             return Err(ResponseError::NoCandidates);
+        }
+        if let Some(&k) = candidates.iter().find(|&&k| k >= lib.entries.len()) {
+            return Err(ResponseError::BadCandidate(k));
         }
 
         let t = Instant::now();
         let span = self.fs_span(fps);
         let mut best: Option<Alignment> = None;
-        for &k in &candidates {
+        for &k in candidates {
             let a = optimised(
                 &track,
                 &self.clips[k],
@@ -258,6 +289,7 @@ impl Responder {
         }
         let best = best.ok_or(ResponseError::NoCandidates)?;
         timings.align = ms(t);
+        let t = Instant::now();
         let exhaustive_best = if self.config.with_exhaustive {
             exhaustive(&track, &self.clips, span, &self.config.window)?
                 .into_iter()
@@ -265,6 +297,7 @@ impl Responder {
         } else {
             None
         };
+        timings.exhaustive = ms(t);
 
         // Rewind to the decision instant and simulate on with the lookahead controller.
         let t = Instant::now();
@@ -281,7 +314,7 @@ impl Responder {
             ramp_frames: window as f32,
             gains: self.config.lookahead_gains,
         };
-        let mut pass2_config = sim_config.clone();
+        let mut pass2_config = self.config.simulation.clone();
         pass2_config.seconds = (best.fs.ceil() as usize + window + 1) as f32 / fps;
         let pass2 = simulate_with(lib, scenario, &pass2_config, Some(&plan))?;
         timings.physics += ms(t);
@@ -307,8 +340,11 @@ impl Responder {
             f += 1.0;
         }
         let motion = Clip::new("response", fps, motion)?;
+        let mut striker = pass2.striker_path.clone();
+        let last = striker.last().cloned().unwrap_or_default();
+        striker.resize(pass1.before.len() + motion.frame_count(), last);
         timings.blend = ms(t);
-        timings.total = ms(start);
+        timings.total = ms(start) - timings.exhaustive;
         let error = window_error(&track, clip_features, best.fs, best.fm, &self.config.window);
         Ok(Response {
             impact: Some(impact),
@@ -323,31 +359,91 @@ impl Responder {
                 fm: best.fm,
                 error,
                 exhaustive: exhaustive_best,
+                votes: selection.votes,
             }),
             blend_frames: (fs0, blend_end),
+            striker,
             timings,
         })
     }
 
-    /// The paper's Table 1 measurement for one scenario: the exhaustive search (every entry ×
-    /// fs × fm) and the optimised search (grid + BFGS for every entry, top-k = all) on the same
-    /// pass-1 track, side by side, and the whole response. `None` when nothing hit.
-    pub fn compare_searches(
+    /// Pass 1: the impact simulated long enough to search the fs span and fit a window after
+    /// it, and the track's body data (`None` when nothing hit).
+    fn pass1(
         &self,
         scenario: &Scenario,
-    ) -> Result<Option<SearchComparison>, ResponseError> {
+    ) -> Result<(Simulation, Option<MotionFeatures>), ResponseError> {
         let lib = &self.library;
         let fps = lib.base(scenario.base).map_or(30.0, |m| m.clip.fps());
         let mut sim_config = self.config.simulation.clone();
         sim_config.seconds = sim_config
             .seconds
-            .max(self.config.search_span_s + (self.config.window.window + 1) as f32 / fps);
-        let pass1 = simulate(lib, scenario, &sim_config)?;
-        if pass1.impact.is_none() {
-            return Ok(None);
+            .max(self.config.search_span_s + (self.config.window.window + 1) as f32 / fps)
+            .max(self.config.features.last_slice_s() + 1.0 / fps);
+        let sim = simulate(lib, scenario, &sim_config)?;
+        if sim.impact.is_none() {
+            return Ok((sim, None));
         }
-        let poses: Vec<Pose> = pass1.track.frames.iter().map(|f| f.pose).collect();
+        let poses: Vec<Pose> = sim.track.frames.iter().map(|f| f.pose).collect();
         let track = MotionFeatures::new("simulation", &lib.character, &poses, fps)?;
+        Ok((sim, Some(track)))
+    }
+
+    /// The optimised alignment of every entry on `track`, in entry order.
+    fn optimise_all(
+        &self,
+        track: &MotionFeatures,
+        fps: f32,
+    ) -> Result<Vec<Alignment>, ResponseError> {
+        (0..self.clips.len())
+            .map(|k| {
+                Ok(optimised(
+                    track,
+                    &self.clips[k],
+                    k,
+                    self.fs_span(fps),
+                    &self.config.window,
+                    &self.config.search,
+                )?)
+            })
+            .collect()
+    }
+
+    /// What the offline labeller records for one scenario: pass 1, the full feature vector,
+    /// the exhaustive best alignment of every entry and the optimised one of every entry.
+    /// `None` when nothing hit.
+    pub fn label(&self, scenario: &Scenario) -> Result<Option<Labelled>, ResponseError> {
+        let (pass1, track) = self.pass1(scenario)?;
+        let (Some(impact), Some(track)) = (pass1.impact, track) else {
+            return Ok(None);
+        };
+        let fps = pass1.track.fps;
+        let features = self.config.features.extract(&pass1.track)?;
+        let ex = exhaustive(&track, &self.clips, self.fs_span(fps), &self.config.window)?;
+        let fast = self.optimise_all(&track, fps)?;
+        Ok(Some(Labelled {
+            body: impact.body,
+            impulse_ns: impact.impulse_ns,
+            features,
+            exhaustive: ex,
+            optimised: fast,
+        }))
+    }
+
+    /// The paper's Table 1 measurement for one scenario: the exhaustive search (every entry ×
+    /// fs × fm) and the optimised pipeline (`selector`'s candidates, grid + BFGS each) on the
+    /// same pass-1 track, side by side, and the whole response. `None` when nothing hit.
+    pub fn compare_searches(
+        &self,
+        scenario: &Scenario,
+        selector: &dyn Selector,
+    ) -> Result<Option<SearchComparison>, ResponseError> {
+        let lib = &self.library;
+        let (pass1, track) = self.pass1(scenario)?;
+        let Some(track) = track else {
+            return Ok(None);
+        };
+        let fps = pass1.track.fps;
         let span = self.fs_span(fps);
         let t = Instant::now();
         let ex = exhaustive(&track, &self.clips, span.clone(), &self.config.window)?
@@ -356,11 +452,14 @@ impl Responder {
             .ok_or(ResponseError::NoCandidates)?;
         let exhaustive_ms = ms(t);
         let t = Instant::now();
+        let features = self.config.features.extract(&pass1.track)?;
+        let selection = selector.select(&features, lib.entries.len());
         let mut best: Option<Alignment> = None;
-        for k in 0..self.clips.len() {
+        for &k in &selection.candidates {
+            let m = self.clips.get(k).ok_or(ResponseError::BadCandidate(k))?;
             let a = optimised(
                 &track,
-                &self.clips[k],
+                m,
                 k,
                 span.clone(),
                 &self.config.window,
@@ -373,19 +472,64 @@ impl Responder {
         let optimised_ms = ms(t);
         let best = best.ok_or(ResponseError::NoCandidates)?;
         let t = Instant::now();
-        self.respond(scenario, &AllEntries)?;
+        self.respond(scenario, selector)?;
         let response_ms = ms(t);
         Ok(Some(SearchComparison {
             strategy: lib.entries[ex.clip].strategy,
             exhaustive_ms,
             optimised_ms,
-            regret: if ex.error > 0.0 {
-                best.error / ex.error - 1.0
-            } else {
-                0.0
-            },
+            regret: regret(best.error, ex.error),
             response_ms,
         }))
+    }
+}
+
+/// D of a choice over D of the optimum, minus one (0 when the optimum is a perfect match).
+pub fn regret(chosen: f32, optimum: f32) -> f32 {
+    if optimum > 0.0 {
+        chosen / optimum - 1.0
+    } else {
+        0.0
+    }
+}
+
+/// What the offline labeller records for one scenario that hit ([`Responder::label`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Labelled {
+    /// The body hit first.
+    pub body: Body,
+    /// Striker impulse over the impact window, N·s.
+    pub impulse_ns: f32,
+    /// The full feature vector ([`ResponderConfig::features`]).
+    pub features: Vec<f32>,
+    /// The exhaustive best alignment of every entry, in entry order.
+    pub exhaustive: Vec<Alignment>,
+    /// The optimised (grid + BFGS) alignment of every entry, in entry order.
+    pub optimised: Vec<Alignment>,
+}
+
+impl Labelled {
+    /// The label: the entry of the exhaustive optimum.
+    pub fn label(&self) -> usize {
+        self.exhaustive
+            .iter()
+            .min_by(|a, b| a.error.total_cmp(&b.error))
+            .map_or(0, |a| a.clip)
+    }
+
+    /// D of the exhaustive optimum.
+    pub fn best_error(&self) -> f32 {
+        self.exhaustive
+            .iter()
+            .map(|a| a.error)
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    /// The regret of choosing `entry` with the optimised alignment.
+    pub fn regret_of(&self, entry: usize) -> f32 {
+        self.optimised
+            .get(entry)
+            .map_or(f32::INFINITY, |a| regret(a.error, self.best_error()))
     }
 }
 
