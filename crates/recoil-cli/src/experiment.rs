@@ -78,6 +78,14 @@ fn dataset(responder: &Responder, dir: &Path, set: Set, json: bool) -> Result<Da
         distribution: distribution(base, opponent)?,
         resume: true,
     };
+    if let Ok(d) = Dataset::load(&path)
+        && d.header.labeller != recoil::training::dataset::labeller_hash(responder)
+    {
+        anyhow::bail!(
+            "{} was labelled with other settings (window, search or physics): remove it to regenerate",
+            path.display()
+        );
+    }
     let finished = Dataset::load(&path)
         .ok()
         .is_some_and(|d| d.rows.len() as u64 == count);

@@ -586,3 +586,187 @@ fn bench_reports_table_one_json() {
         }
     }
 }
+
+#[test]
+fn generate_is_deterministic_and_the_learning_commands_report_their_json() {
+    let dir = scratch("learn");
+    let (a, b) = (dir.join("a.jsonl"), dir.join("b.jsonl"));
+    for out in [&a, &b] {
+        let v = json_of(&recoil(&[
+            "generate",
+            "--count",
+            "5",
+            "--seed",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]));
+        assert_eq!(v["rows"], 5);
+    }
+    assert_eq!(
+        std::fs::read(&a).unwrap(),
+        std::fs::read(&b).unwrap(),
+        "same arguments, same rows"
+    );
+    // Shards 0/2 and 1/2 merge into the whole run.
+    let shards: Vec<PathBuf> = (0..2).map(|i| dir.join(format!("s{i}.jsonl"))).collect();
+    for (i, s) in shards.iter().enumerate() {
+        json_of(&recoil(&[
+            "generate",
+            "--count",
+            "5",
+            "--seed",
+            "3",
+            "--shard",
+            &format!("{i}/2"),
+            "--out",
+            s.to_str().unwrap(),
+            "--json",
+        ]));
+    }
+    let merged = dir.join("merged.jsonl");
+    let v = json_of(&recoil(&[
+        "dataset",
+        "merge",
+        shards[0].to_str().unwrap(),
+        shards[1].to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(v["rows"], 5);
+    let whole = json_of(&recoil(&["dataset", "info", a.to_str().unwrap(), "--json"]));
+    let joined = json_of(&recoil(&[
+        "dataset",
+        "info",
+        merged.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(whole["per_label"], joined["per_label"]);
+    assert_eq!(whole["rows"], 5);
+    // Overlapping shards, generating onto an existing file, a bad shard: one clean line.
+    assert_clean_failure(
+        &recoil(&[
+            "dataset",
+            "merge",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--out",
+            dir.join("x.jsonl").to_str().unwrap(),
+        ]),
+        "two datasets",
+    );
+    assert_clean_failure(
+        &recoil(&["generate", "--count", "5", "--out", a.to_str().unwrap()]),
+        "--resume",
+    );
+    assert_clean_failure(
+        &recoil(&[
+            "generate",
+            "--count",
+            "5",
+            "--shard",
+            "3/2",
+            "--out",
+            dir.join("y").to_str().unwrap(),
+        ]),
+        "shard",
+    );
+    // Evaluate with the shipped model.
+    let e = json_of(&recoil(&[
+        "evaluate",
+        "--data",
+        a.to_str().unwrap(),
+        "--json",
+    ]));
+    for key in [
+        "n",
+        "accuracy",
+        "per_strategy",
+        "regret_median",
+        "regret_p95",
+        "predict_us_median",
+    ] {
+        assert!(!e[key].is_null(), "{key} in {e}");
+    }
+    // Train a small model (one example per class is enough to write a file) and use it.
+    let model = dir.join("m.svm");
+    let t = json_of(&recoil(&[
+        "train",
+        "--data",
+        a.to_str().unwrap(),
+        "--features",
+        "small",
+        "--out",
+        model.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(t["features"], "small");
+    let e = json_of(&recoil(&[
+        "evaluate",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        a.to_str().unwrap(),
+        "--json",
+    ]));
+    assert!(
+        e["accuracy"].as_f64().unwrap() > 0.5,
+        "a model knows its training set: {e}"
+    );
+    let d = json_of(&recoil(&[
+        "demo",
+        "--model",
+        model.to_str().unwrap(),
+        "--top-k",
+        "2",
+        "--out",
+        dir.join("demo").to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(d["selection"], "svm top-2");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_learning_input_is_one_clean_error_line() {
+    let dir = scratch("badlearn");
+    let junk = dir.join("junk.svm");
+    std::fs::write(&junk, "not a model\n").unwrap();
+    let data = dir.join("junk.jsonl");
+    std::fs::write(&data, "0000000000000000 {}\n").unwrap();
+    assert_clean_failure(
+        &recoil(&[
+            "evaluate",
+            "--model",
+            junk.to_str().unwrap(),
+            "--data",
+            data.to_str().unwrap(),
+        ]),
+        "not a recoil model",
+    );
+    assert_clean_failure(
+        &recoil(&["evaluate", "--data", data.to_str().unwrap()]),
+        "checksum",
+    );
+    let empty = dir.join("empty.jsonl");
+    std::fs::write(&empty, "").unwrap();
+    assert_clean_failure(
+        &recoil(&["dataset", "info", empty.to_str().unwrap()]),
+        "empty",
+    );
+    assert_clean_failure(
+        &recoil(&[
+            "train",
+            "--data",
+            empty.to_str().unwrap(),
+            "--features",
+            "medium",
+            "--out",
+            "m",
+        ]),
+        "medium",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,9 +1,11 @@
 //! # recoil — physically based hit reactions for game characters
 //!
-//! An implementation of Zordan et al., "Interactive Dynamic Response for Games" (2007). This
-//! crate holds the data everything else stands on: the [character] model, [motion] data (poses,
-//! clips, forward kinematics, mirroring, BVH import/export and retargeting), the shipped reaction
-//! [library] and [render]ed filmstrips.
+//! An implementation of Zordan et al., "Interactive Dynamic Response for Games" (2007): the
+//! [character] model, [motion] data (poses, clips, forward kinematics, mirroring, BVH
+//! import/export and retargeting), the shipped reaction [library], the [physics] (ragdoll, PD
+//! servos, impacts), the [response] (features, classifier, time alignment, lookahead, blend:
+//! the [`response::Responder`] a game calls), offline [training] (scenario distributions,
+//! labelled datasets, evaluation), and pictures ([render]ed filmstrips, [plots]).
 //!
 //! ## Example
 //! ```
@@ -19,6 +21,29 @@
 //! // Every reaction exists in both mirrors.
 //! assert!(library.entry("step_forward", true).is_some());
 //! # Ok::<(), recoil::Error>(())
+//! ```
+//!
+//! ## A hit reaction
+//! ```
+//! use recoil::Library;
+//! use recoil::library::BaseKind;
+//! use recoil::physics::{Ball, Impact};
+//! use recoil::physics::simulate::Scenario;
+//! use recoil::response::classify::{ClassifierSelector, default_model};
+//! use recoil::response::{Responder, ResponderConfig};
+//!
+//! // Once: the library's clips are precomputed, the shipped SVM loaded.
+//! let responder = Responder::new(Library::embedded()?, ResponderConfig::default())?;
+//! let model = default_model()?;
+//! let selector = ClassifierSelector { classifier: &model, top_k: 1 };
+//! // Per hit: a 5 kg ball at 8 m/s thrown at the walking character's chest.
+//! let scenario = Scenario { base: BaseKind::Walk, phase: 0.3, impact: Impact::Ball(Ball::default()) };
+//! let response = responder.respond(&scenario, &selector)?;
+//! let reaction = response.reaction.expect("the default ball hits");
+//! // The motion from contact on (simulation, blend, clip) at the clip rate, and the choice.
+//! assert!(response.motion.frame_count() > 30);
+//! println!("{} (mirrored: {}) at fs {}, fm {}", reaction.name, reaction.mirrored, reaction.fs, reaction.fm);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
 //! ## Conventions

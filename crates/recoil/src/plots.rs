@@ -61,22 +61,20 @@ pub fn bars_png(
             .margin(16)
             .x_label_area_size(40)
             .y_label_area_size(50)
-            .build_cartesian_2d(0.0..n as f64, 0.0..100.0)
+            .build_cartesian_2d(0.0..n as f64, 0.0..108.0)
             .map_err(err)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
-            .x_labels(n)
-            .x_label_formatter(&|x| {
-                let i = (x - 0.5).round();
-                if (x - 0.5 - i).abs() < 1e-6 && i >= 0.0 {
-                    groups.get(i as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
-            .y_desc("accuracy %")
+            .x_labels(0)
+            .y_desc("%")
             .draw()
+            .map_err(err)?;
+        // Group names above each group (plotters places numeric x labels itself).
+        chart
+            .draw_series(groups.iter().enumerate().map(|(g, name)| {
+                Text::new(name.clone(), (g as f64 + 0.12, 104.0), ("sans-serif", 16))
+            }))
             .map_err(err)?;
         let k = series.len().max(1) as f64;
         let width = 0.8 / k;

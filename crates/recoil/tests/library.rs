@@ -21,16 +21,7 @@ fn embedded_library_has_every_entry_in_both_mirrors() {
             e.name
         );
     }
-    for s in [
-        Strategy::StepForward,
-        Strategy::StepsForward,
-        Strategy::ForwardRoll,
-        Strategy::SideStep,
-        Strategy::StepBack,
-        Strategy::StepsBack,
-        Strategy::FallBack,
-        Strategy::FallForward,
-    ] {
+    for s in Strategy::ALL {
         assert!(lib.entries.iter().any(|e| e.strategy == s), "{}", s.name());
     }
     assert!(lib.base(BaseKind::Walk).is_some() && lib.base(BaseKind::Idle).is_some());

@@ -272,6 +272,26 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
     #[test]
+    fn rotation_angle_is_the_angle_of_the_relative_rotation(
+        axis in (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0),
+        angle in 0.0f32..3.14,
+        base in (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0),
+        flip in any::<bool>(),
+    ) {
+        let axis = Vec3::new(axis.0, axis.1, axis.2);
+        prop_assume!(axis.length() > 0.1);
+        let a = Quat::from_xyzw(base.0, base.1, base.2, base.3);
+        prop_assume!(a.length() > 0.1);
+        let a = a.normalize();
+        let mut b = a * Quat::from_axis_angle(axis.normalize(), angle);
+        if flip {
+            b = -b; // the same rotation
+        }
+        prop_assert!((rotation_angle_between(a, b) - angle).abs() < 2e-4);
+        prop_assert!((rotation_angle_between(b, a) - angle).abs() < 2e-4);
+    }
+
+    #[test]
     fn mirror_involution_on_random_poses(pose in random_pose()) {
         let (rot, pos) = max_pose_error(&mirror_pose(&mirror_pose(&pose)), &pose);
         prop_assert!(rot < 1e-5 && pos < 1e-6);

@@ -324,9 +324,10 @@ pub fn exhaustive(
 /// of frame interpolation.
 pub const BFGS_GRADIENT_STEP_FRAMES: f64 = 0.25;
 
-/// Most BFGS iterations per refined start: D is kinked (a sum of norms over interpolated
-/// frames), so progress after a few steps is noise.
-pub const BFGS_MAX_ITERATIONS: usize = 12;
+/// Default most BFGS iterations per refined start: D is kinked (a sum of norms over interpolated
+/// frames), so progress after a few steps is noise (4 and 12 gave the same regret on 67
+/// scenarios, 4 at two thirds of the cost).
+pub const BFGS_MAX_ITERATIONS: usize = 4;
 /// Most line-search halvings per BFGS iteration.
 pub const BFGS_MAX_BACKTRACKS: usize = 8;
 /// BFGS stops when an iteration gains less than this fraction of D.
@@ -334,8 +335,14 @@ pub const BFGS_VALUE_TOLERANCE: f64 = 1e-4;
 
 /// Default rows without improvement before the early cut: with one, a reaction that matches
 /// only after the body has moved (a fall forward 0.8 s after a hit from behind) is cut off
-/// behind an unlucky row in between.
-pub const DEFAULT_PATIENCE: usize = 2;
+/// behind an unlucky row in between (p95 regret 51 % instead of 16 % on 67 walk impacts).
+pub const DEFAULT_PATIENCE: usize = 3;
+/// Default grid step, frames. The paper's 10 misses narrow basins: on 67 walk impacts (top-1
+/// SVM, 2 starts) p95 regret 13.6 % at 10 frames, 5.2 % at 8, for 10 % more time.
+pub const DEFAULT_GRID_STEP: usize = 8;
+/// Default BFGS starts (the best grid points): a second start halves the p95 regret
+/// (19.9 → 11.7 % on 71 other impacts) for 17 % more time.
+pub const DEFAULT_REFINED_STARTS: usize = 2;
 
 /// Knobs of [`optimised`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -348,17 +355,21 @@ pub struct SearchConfig {
     pub patience: usize,
     /// Number of best grid points refined by BFGS.
     pub refined_starts: usize,
+    /// Most BFGS iterations per refined start.
+    pub bfgs_iterations: usize,
 }
 
 impl Default for SearchConfig {
-    /// The paper's grid of 10 frames, early cut on after [`DEFAULT_PATIENCE`] rows, the best
-    /// grid point refined.
+    /// A grid of [`DEFAULT_GRID_STEP`] frames (the paper: 10), early cut on after
+    /// [`DEFAULT_PATIENCE`] rows, the [`DEFAULT_REFINED_STARTS`] best grid points refined by at
+    /// most [`BFGS_MAX_ITERATIONS`] BFGS iterations each.
     fn default() -> Self {
         SearchConfig {
-            grid_step: 10,
+            grid_step: DEFAULT_GRID_STEP,
             early_cut: true,
             patience: DEFAULT_PATIENCE,
-            refined_starts: 1,
+            refined_starts: DEFAULT_REFINED_STARTS,
+            bfgs_iterations: BFGS_MAX_ITERATIONS,
         }
     }
 }
@@ -412,7 +423,7 @@ pub fn optimised(
     grid.sort_by(|a, b| a.error.total_cmp(&b.error));
     let bfgs = BfgsConfig {
         gradient_step: BFGS_GRADIENT_STEP_FRAMES,
-        max_iterations: BFGS_MAX_ITERATIONS,
+        max_iterations: search.bfgs_iterations,
         max_backtracks: BFGS_MAX_BACKTRACKS,
         value_tolerance: BFGS_VALUE_TOLERANCE,
         ..BfgsConfig::default()
