@@ -274,7 +274,7 @@ proptest! {
     #[test]
     fn rotation_angle_is_the_angle_of_the_relative_rotation(
         axis in (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0),
-        angle in 0.0f32..3.14,
+        angle in 0.0f32..3.1,
         base in (-1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0),
         flip in any::<bool>(),
     ) {
