@@ -359,8 +359,8 @@ fn figures(out: &Path, v: &Value, train: &Dataset, library: &Library) -> Result<
         &[
             ("accuracy".to_string(), get("accuracy")),
             (
-                "1 − median regret".to_string(),
-                get("regret_median").iter().map(|r| 1.0 - r).collect(),
+                "1 − p95 regret".to_string(),
+                get("regret_p95").iter().map(|r| 1.0 - r).collect(),
             ),
         ],
     )?;

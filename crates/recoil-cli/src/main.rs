@@ -934,13 +934,22 @@ fn cmd_bench(
 }
 
 /// Prints `value` as JSON, or the human line.
+fn report_json(value: Value) -> Result<()> {
+    report(true, value, String::new)
+}
+
 fn report(json: bool, value: Value, human: impl FnOnce() -> String) -> Result<()> {
-    if json {
-        println!("{}", serde_json::to_string_pretty(&value)?);
+    use std::io::Write;
+    let text = if json {
+        serde_json::to_string_pretty(&value)?
     } else {
-        println!("{}", human());
+        human()
+    };
+    // A reader that went away (`recoil … | head`) is not an error worth a panic.
+    match writeln!(std::io::stdout().lock(), "{text}") {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
     }
-    Ok(())
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -1073,24 +1082,27 @@ fn cmd_library(library: &Library, character: bool, json: bool) -> Result<()> {
             )
         })
         .collect();
-    let mut report = json!({
+    let mut listing = json!({
         "entries": entries,
         "base_motions": library.base_motions.iter().map(motion_json).collect::<Vec<_>>(),
         "opponent_motions": library.opponent_motions.iter().map(motion_json).collect::<Vec<_>>(),
     });
     if character {
-        report["character"] = character_json(&library.character);
+        listing["character"] = character_json(&library.character);
     }
     if json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
+        return report_json(listing);
     }
-    println!(
+    use std::fmt::Write;
+    let mut text = String::new();
+    writeln!(
+        text,
         "{:<18} {:<14} {:<8} {:>6} {:>5} {:>7} {:>8} {:>8}",
         "entry", "strategy", "mirrored", "frames", "fps", "dur s", "fwd m", "side m"
-    );
-    for e in &report["entries"].as_array().cloned().unwrap_or_default() {
-        println!(
+    )?;
+    for e in &listing["entries"].as_array().cloned().unwrap_or_default() {
+        writeln!(
+            text,
             "{:<18} {:<14} {:<8} {:>6} {:>5} {:>7.2} {:>8.2} {:>8.2}",
             e["name"].as_str().unwrap_or(""),
             e["strategy"].as_str().unwrap_or(""),
@@ -1104,14 +1116,15 @@ fn cmd_library(library: &Library, character: bool, json: bool) -> Result<()> {
             e["duration_s"].as_f64().unwrap_or(0.0),
             e["travel_forward_m"].as_f64().unwrap_or(0.0),
             e["travel_lateral_m"].as_f64().unwrap_or(0.0),
-        );
+        )?;
     }
     for (title, key) in [
         ("base motion", "base_motions"),
         ("opponent motion", "opponent_motions"),
     ] {
-        for m in report[key].as_array().cloned().unwrap_or_default() {
-            println!(
+        for m in listing[key].as_array().cloned().unwrap_or_default() {
+            writeln!(
+                text,
                 "{title}: {} ({}), {} frames at {} fps, {:.2} s, travels {:.2} m",
                 m["name"].as_str().unwrap_or(""),
                 m["kind"].as_str().unwrap_or("opponent"),
@@ -1119,23 +1132,26 @@ fn cmd_library(library: &Library, character: bool, json: bool) -> Result<()> {
                 m["fps"],
                 m["duration_s"].as_f64().unwrap_or(0.0),
                 m["root_travel_m"].as_f64().unwrap_or(0.0),
-            );
+            )?;
         }
     }
     if character {
         let c = &library.character;
-        println!(
+        writeln!(
+            text,
             "\ncharacter: {:.2} m tall, {:.1} kg, 39 joint DOF + 6 root DOF",
             c.height,
             c.total_mass()
-        );
-        println!(
+        )?;
+        writeln!(
+            text,
             "{:<12} {:<11} {:>8} {:>26}",
             "body", "joint", "mass kg", "inertia diag kg·m²"
-        );
+        )?;
         for b in Body::ALL {
             let m = &c.mass_properties[b.index()];
-            println!(
+            writeln!(
+                text,
                 "{:<12} {:<11} {:>8.2} {:>8.4} {:>8.4} {:>8.4}",
                 b.name(),
                 b.joint_name(),
@@ -1143,8 +1159,8 @@ fn cmd_library(library: &Library, character: bool, json: bool) -> Result<()> {
                 m.inertia.x_axis.x,
                 m.inertia.y_axis.y,
                 m.inertia.z_axis.z
-            );
+            )?;
         }
     }
-    Ok(())
+    report(false, Value::Null, || text.trim_end().to_string())
 }
