@@ -444,12 +444,11 @@ impl Classifier for SvmModel {
             for j in i + 1..n {
                 let (si, sj) = (d.start[i], d.start[j]);
                 let (ci, cj) = (m.n_sv[i], m.n_sv[j]);
-                let mut sum: f64 = (0..ci)
-                    .map(|k| m.sv_coef[j - 1][si + k] * kvalue[si + k])
-                    .sum();
-                sum += (0..cj)
-                    .map(|k| m.sv_coef[i][sj + k] * kvalue[sj + k])
-                    .sum::<f64>();
+                let dot = |coef: &[f64], k: &[f64]| -> f64 {
+                    coef.iter().zip(k).map(|(a, b)| a * b).sum()
+                };
+                let mut sum = dot(&m.sv_coef[j - 1][si..si + ci], &kvalue[si..si + ci]);
+                sum += dot(&m.sv_coef[i][sj..sj + cj], &kvalue[sj..sj + cj]);
                 sum -= m.rho[p];
                 votes[if sum > 0.0 { i } else { j }] += 1;
                 p += 1;
