@@ -18,6 +18,11 @@ use crate::response::bfgs::{BfgsConfig, minimize};
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
+/// Version of the alignment's arithmetic (D, the searches, BFGS): datasets record it (through
+/// their labeller hash), so rows labelled by other code are not mixed with new ones. Bump it
+/// whenever a change moves any D or search result.
+pub const ALIGNMENT_VERSION: u32 = 2;
+
 /// Why an alignment cannot be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum AlignError {

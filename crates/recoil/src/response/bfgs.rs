@@ -9,7 +9,8 @@ pub struct BfgsConfig {
     pub max_iterations: usize,
     /// Stop when the gradient's largest component is below this.
     pub gradient_tolerance: f64,
-    /// Central-difference step of the numerical gradient.
+    /// Central-difference step of the numerical gradient, in the variables' own units (an
+    /// absolute step: a relative one would span 15 frames at clip frame 60).
     pub gradient_step: f64,
     /// Armijo sufficient-decrease constant of the backtracking line search.
     pub armijo: f64,
@@ -60,7 +61,7 @@ pub fn minimize<const N: usize>(
     let mut fx = eval(&x);
     let gradient = |x: &[f64; N], eval: &mut dyn FnMut(&[f64; N]) -> f64| -> [f64; N] {
         std::array::from_fn(|i| {
-            let h = config.gradient_step * (1.0 + x[i].abs());
+            let h = config.gradient_step;
             let mut a = *x;
             let mut b = *x;
             a[i] = (x[i] + h).min(upper[i]);

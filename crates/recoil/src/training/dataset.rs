@@ -154,10 +154,11 @@ fn unchecked(text: &str) -> Result<&str, String> {
     Ok(json)
 }
 
-/// The labeller's settings hash of `responder`.
+/// The labeller's settings hash of `responder` (with the alignment code's version).
 pub fn labeller_hash(responder: &Responder) -> String {
     let c = &responder.config;
     let json = serde_json::to_string(&(
+        crate::response::align::ALIGNMENT_VERSION,
         &c.simulation,
         &c.window,
         &c.search,
