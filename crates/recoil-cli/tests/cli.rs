@@ -770,3 +770,58 @@ fn bad_learning_input_is_one_clean_error_line() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_generation_killed_mid_way_resumes_to_the_uninterrupted_bytes() {
+    let dir = scratch("kill");
+    let (whole, killed) = (dir.join("whole.jsonl"), dir.join("killed.jsonl"));
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "generate",
+            "--count",
+            "24",
+            "--seed",
+            "8",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let full = recoil(&args(&whole).iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(full.status.success());
+    let mut child = Command::new(env!("CARGO_BIN_EXE_recoil"))
+        .args(args(&killed))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once some rows (but not all) are on disk.
+    let start = std::time::Instant::now();
+    loop {
+        let lines = std::fs::read_to_string(&killed).map_or(0, |t| t.lines().count());
+        if lines > 3 || start.elapsed().as_secs() > 60 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let left = std::fs::read_to_string(&killed).unwrap().lines().count();
+    assert!(left < 25, "killed before the end ({left} of 25 lines)");
+    let mut resume = args(&killed);
+    resume.push("--resume".into());
+    let out = recoil(&resume.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        std::fs::read(&killed).unwrap(),
+        std::fs::read(&whole).unwrap(),
+        "no row lost or duplicated"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
