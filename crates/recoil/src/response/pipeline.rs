@@ -7,8 +7,8 @@ use crate::library::{Library, Strategy};
 use crate::motion::{Clip, ClipError, Pose};
 use crate::physics::controller::ControllerConfig;
 use crate::physics::simulate::{
-    ImpactInfo, Scenario, Simulation, SimulationConfig, SimulationError, TargetPlan, simulate,
-    simulate_with,
+    Impact, ImpactInfo, Scenario, Simulation, SimulationConfig, SimulationError, TargetPlan,
+    simulate, simulate_with,
 };
 use crate::response::align::{
     AlignError, Alignment, GroundTransform, MotionFeatures, SearchConfig, WindowConfig, exhaustive,
@@ -155,7 +155,8 @@ pub struct Response {
     /// Frame of `motion` where the blend into the clip starts, and where it ends.
     pub blend_frames: (usize, usize),
     /// The striker's shapes (world frame) at every frame of `before` then `motion`, for
-    /// pictures; after the lookahead simulation ends the striker stays where it was last.
+    /// pictures; after the lookahead simulation ends a ball stays where it was last and an
+    /// opponent's arms are left out.
     pub striker: Vec<Vec<Shape>>,
     pub timings: Timings,
 }
@@ -341,7 +342,12 @@ impl Responder {
         }
         let motion = Clip::new("response", fps, motion)?;
         let mut striker = pass2.striker_path.clone();
-        let last = striker.last().cloned().unwrap_or_default();
+        // After the lookahead simulation a ball stays where it came to rest; an opponent's arms
+        // (the only part of it simulated) would hang in the air, so they are left out.
+        let last = match scenario.impact {
+            Impact::Ball(_) => striker.last().cloned().unwrap_or_default(),
+            Impact::Opponent(_) => Vec::new(),
+        };
         striker.resize(pass1.before.len() + motion.frame_count(), last);
         timings.blend = ms(t);
         timings.total = ms(start) - timings.exhaustive;
