@@ -178,6 +178,16 @@ fn shards_merge_into_the_whole_run_and_overlaps_are_refused() {
         ),
         Err(DatasetError::BadShard { .. })
     ));
+    assert!(matches!(
+        generate(
+            responder(),
+            &options(u64::MAX, Shard::ALL),
+            &temp("huge.jsonl"),
+            &|_, _| {}
+        ),
+        Err(DatasetError::BadCount(_))
+    ));
+    assert!(!Shard { index: 0, of: 0 }.holds(0));
 }
 
 #[test]

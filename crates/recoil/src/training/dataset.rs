@@ -24,6 +24,9 @@ use std::sync::Mutex;
 pub const DATASET_FORMAT: &str = "recoil-dataset";
 /// Version of the dataset format (and of what a row means).
 pub const DATASET_VERSION: u32 = 1;
+/// Most scenarios one generation run may label (≈ 6 days on 2 cores): a larger count is a
+/// typo, not a plan, and would only spin.
+pub const MAX_COUNT: u64 = 10_000_000;
 
 /// Why a dataset could not be made, read or merged.
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +54,8 @@ pub enum DatasetError {
     Mismatch(String),
     #[error("{path} exists: pass --resume to continue it, or remove it")]
     Exists { path: PathBuf },
+    #[error("--count {0} is more than the {MAX_COUNT} scenarios one run may label")]
+    BadCount(u64),
     #[error("shard {index}/{of} is not a shard (want 0 ≤ i < n)")]
     BadShard { index: usize, of: usize },
     #[error(transparent)]
@@ -77,9 +82,9 @@ impl Shard {
         })
     }
 
-    /// Whether scenario `i` belongs here.
+    /// Whether scenario `i` belongs here (never, for a shard of nothing).
     pub fn holds(&self, i: u64) -> bool {
-        i % self.of as u64 == self.index as u64
+        self.of > 0 && i % self.of as u64 == self.index as u64
     }
 }
 
@@ -352,6 +357,9 @@ pub fn generate(
             index: shard.index,
             of: shard.of,
         });
+    }
+    if options.count > MAX_COUNT {
+        return Err(DatasetError::BadCount(options.count));
     }
     let lib: &Library = &responder.library;
     let header = DatasetHeader {
