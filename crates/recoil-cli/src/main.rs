@@ -16,6 +16,7 @@ const DEMO_PHASE_S: f32 = 0.3;
 
 /// Panels in `recoil simulate`'s filmstrip.
 const SIMULATION_PANELS: usize = 8;
+use recoil::training::evaluate::quantile;
 use recoil::{Body, Character};
 
 mod experiment;
@@ -832,17 +833,6 @@ fn cmd_respond(
             out.display()
         )
     })
-}
-
-/// Median and 95th percentile of `values` (0 for none).
-fn quantile(values: &[f64], q: f64) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        0.0
-    } else {
-        v[((v.len() - 1) as f64 * q).round() as usize]
-    }
 }
 
 fn cmd_bench(

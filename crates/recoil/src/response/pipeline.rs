@@ -265,30 +265,9 @@ impl Responder {
         let selection = selector.select(&features, lib.entries.len());
         timings.classify = ms(t);
         let candidates = &selection.candidates;
-        if candidates.is_empty() {
-            return Err(ResponseError::NoCandidates);
-        }
-        if let Some(&k) = candidates.iter().find(|&&k| k >= lib.entries.len()) {
-            return Err(ResponseError::BadCandidate(k));
-        }
-
         let t = Instant::now();
         let span = self.fs_span(fps);
-        let mut best: Option<Alignment> = None;
-        for &k in candidates {
-            let a = optimised(
-                &track,
-                &self.clips[k],
-                k,
-                span.clone(),
-                &self.config.window,
-                &self.config.search,
-            )?;
-            if best.is_none_or(|b| a.error < b.error) {
-                best = Some(a);
-            }
-        }
-        let best = best.ok_or(ResponseError::NoCandidates)?;
+        let best = self.best_of(&track, fps, candidates)?;
         timings.align = ms(t);
         let t = Instant::now();
         let exhaustive_best = if self.config.with_exhaustive {
@@ -395,6 +374,41 @@ impl Responder {
         Ok((sim, Some(track)))
     }
 
+    /// The optimised alignment of entry `k` on `track`.
+    fn align(
+        &self,
+        track: &MotionFeatures,
+        fps: f32,
+        k: usize,
+    ) -> Result<Alignment, ResponseError> {
+        let clip = self.clips.get(k).ok_or(ResponseError::BadCandidate(k))?;
+        Ok(optimised(
+            track,
+            clip,
+            k,
+            self.fs_span(fps),
+            &self.config.window,
+            &self.config.search,
+        )?)
+    }
+
+    /// The best optimised alignment among `candidates` (errors for none or an unknown entry).
+    fn best_of(
+        &self,
+        track: &MotionFeatures,
+        fps: f32,
+        candidates: &[usize],
+    ) -> Result<Alignment, ResponseError> {
+        let mut best: Option<Alignment> = None;
+        for &k in candidates {
+            let a = self.align(track, fps, k)?;
+            if best.is_none_or(|b| a.error < b.error) {
+                best = Some(a);
+            }
+        }
+        best.ok_or(ResponseError::NoCandidates)
+    }
+
     /// The optimised alignment of every entry on `track`, in entry order.
     fn optimise_all(
         &self,
@@ -402,16 +416,7 @@ impl Responder {
         fps: f32,
     ) -> Result<Vec<Alignment>, ResponseError> {
         (0..self.clips.len())
-            .map(|k| {
-                Ok(optimised(
-                    track,
-                    &self.clips[k],
-                    k,
-                    self.fs_span(fps),
-                    &self.config.window,
-                    &self.config.search,
-                )?)
-            })
+            .map(|k| self.align(track, fps, k))
             .collect()
     }
 
@@ -460,23 +465,8 @@ impl Responder {
         let t = Instant::now();
         let features = self.config.features.extract(&pass1.track)?;
         let selection = selector.select(&features, lib.entries.len());
-        let mut best: Option<Alignment> = None;
-        for &k in &selection.candidates {
-            let m = self.clips.get(k).ok_or(ResponseError::BadCandidate(k))?;
-            let a = optimised(
-                &track,
-                m,
-                k,
-                span.clone(),
-                &self.config.window,
-                &self.config.search,
-            )?;
-            if best.is_none_or(|b| a.error < b.error) {
-                best = Some(a);
-            }
-        }
+        let best = self.best_of(&track, fps, &selection.candidates)?;
         let optimised_ms = ms(t);
-        let best = best.ok_or(ResponseError::NoCandidates)?;
         let t = Instant::now();
         self.respond(scenario, selector)?;
         let response_ms = ms(t);
