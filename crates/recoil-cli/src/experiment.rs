@@ -78,7 +78,9 @@ fn dataset(responder: &Responder, dir: &Path, set: Set, json: bool) -> Result<Da
         distribution: distribution(base, opponent)?,
         resume: true,
     };
-    if let Ok(d) = Dataset::load(&path)
+    // A finished file is read once; a missing or partial one is generated (resumed), then read.
+    let existing = Dataset::load(&path).ok();
+    if let Some(d) = &existing
         && d.header.labeller != recoil::training::dataset::labeller_hash(responder)
     {
         anyhow::bail!(
@@ -86,18 +88,18 @@ fn dataset(responder: &Responder, dir: &Path, set: Set, json: bool) -> Result<Da
             path.display()
         );
     }
-    let finished = Dataset::load(&path)
-        .ok()
-        .is_some_and(|d| d.rows.len() as u64 == count);
-    if !finished {
-        let b = bar(count, &format!("{name} scenarios"), json);
-        generate(responder, &options, &path, &|done, total| {
-            b.set_length(total as u64);
-            b.set_position(done as u64);
-        })?;
-        b.finish_and_clear();
-    }
-    let d = Dataset::load(&path)?;
+    let d = match existing {
+        Some(d) if d.rows.len() as u64 == count => d,
+        _ => {
+            let b = bar(count, &format!("{name} scenarios"), json);
+            generate(responder, &options, &path, &|done, total| {
+                b.set_length(total as u64);
+                b.set_position(done as u64);
+            })?;
+            b.finish_and_clear();
+            Dataset::load(&path)?
+        }
+    };
     d.check_compatible(responder)?;
     Ok(d)
 }

@@ -5,8 +5,7 @@
 
 use crate::library::Library;
 use crate::response::classify::Classifier;
-use crate::response::classify::knn::Knn;
-use crate::response::features::{FeatureLayout, FeatureSet};
+use crate::response::features::FeatureLayout;
 use crate::response::pipeline::Labelled;
 use crate::training::dataset::Dataset;
 use serde::Serialize;
@@ -187,19 +186,4 @@ pub fn select_features(
         progress(step + 1);
     }
     chosen
-}
-
-/// A k-NN on `set` trained on `train`, for comparisons.
-pub fn knn_baseline(
-    train: &Dataset,
-    set: FeatureSet,
-) -> Result<Knn, crate::response::classify::ClassifyError> {
-    let (x, y) = examples(train);
-    Knn::train(
-        &x,
-        &y,
-        &train.header.layout,
-        set,
-        crate::response::classify::knn::DEFAULT_K,
-    )
 }

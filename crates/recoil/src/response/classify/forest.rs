@@ -31,7 +31,7 @@ impl RandomForest {
         trees: u16,
         seed: u64,
     ) -> Result<RandomForest, ClassifyError> {
-        let standardiser = Standardiser::fit(x, layout, set)?;
+        let standardiser = Standardiser::fit(x, y, layout, set)?;
         let rows: Vec<Vec<f64>> = x.iter().map(|v| standardiser.apply(v)).collect();
         let m =
             DenseMatrix::from_2d_vec(&rows).map_err(|e| ClassifyError::Backend(e.to_string()))?;
@@ -54,10 +54,10 @@ impl Classifier for RandomForest {
     }
 
     fn rank(&self, x: &[f32]) -> Vec<(usize, f32)> {
-        if x.iter().any(|t| !t.is_finite()) {
+        let Some(z) = self.standardiser.standardise(x) else {
             return Vec::new();
-        }
-        let row = vec![self.standardiser.apply(x)];
+        };
+        let row = vec![z];
         let Ok(m) = DenseMatrix::from_2d_vec(&row) else {
             return Vec::new();
         };

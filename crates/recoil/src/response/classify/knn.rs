@@ -28,13 +28,7 @@ impl Knn {
         set: FeatureSet,
         k: usize,
     ) -> Result<Knn, ClassifyError> {
-        let standardiser = Standardiser::fit(x, layout, set)?;
-        if x.len() != y.len() {
-            return Err(ClassifyError::Dimension {
-                found: y.len(),
-                expected: x.len(),
-            });
-        }
+        let standardiser = Standardiser::fit(x, y, layout, set)?;
         Ok(Knn {
             points: x.iter().map(|v| standardiser.apply(v)).collect(),
             standardiser,
@@ -52,10 +46,9 @@ impl Classifier for Knn {
 
     /// Votes of the k nearest examples (Euclidean), ties broken by distance order.
     fn rank(&self, x: &[f32]) -> Vec<(usize, f32)> {
-        if x.iter().any(|t| !t.is_finite()) {
+        let Some(z) = self.standardiser.standardise(x) else {
             return Vec::new();
-        }
-        let z = self.standardiser.apply(x);
+        };
         let mut d: Vec<(f64, usize)> = self
             .points
             .iter()

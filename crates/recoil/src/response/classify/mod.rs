@@ -45,13 +45,15 @@ pub struct Standardiser {
 }
 
 impl Standardiser {
-    /// Fits the terms `set` of `layout` on full vectors `x`.
+    /// Fits the terms `set` of `layout` on full vectors `x`, after checking them and their
+    /// labels `y` ([`check_examples`]): every classifier's training starts here.
     pub fn fit(
         x: &[Vec<f32>],
+        y: &[usize],
         layout: &FeatureLayout,
         set: FeatureSet,
     ) -> Result<Standardiser, ClassifyError> {
-        check_examples(x, layout)?;
+        check_examples(x, y, layout)?;
         let indices = layout.indices(set)?;
         let n = x.len() as f64;
         let mut mean = Vec::with_capacity(indices.len());
@@ -73,6 +75,12 @@ impl Standardiser {
         })
     }
 
+    /// The standardised terms of a full vector to classify; `None` when any term is not
+    /// finite (no classifier votes on such a vector).
+    pub fn standardise(&self, x: &[f32]) -> Option<Vec<f64>> {
+        x.iter().all(|t| t.is_finite()).then(|| self.apply(x))
+    }
+
     /// The standardised terms of the full vector `x`.
     pub fn apply(&self, x: &[f32]) -> Vec<f64> {
         self.indices
@@ -83,10 +91,21 @@ impl Standardiser {
     }
 }
 
-/// Errors unless every example has the layout's length and finite terms.
-pub fn check_examples(x: &[Vec<f32>], layout: &FeatureLayout) -> Result<(), ClassifyError> {
+/// Errors unless there are examples, as many labels as examples, and every example has the
+/// layout's length and finite terms.
+pub fn check_examples(
+    x: &[Vec<f32>],
+    y: &[usize],
+    layout: &FeatureLayout,
+) -> Result<(), ClassifyError> {
     if x.is_empty() {
         return Err(ClassifyError::Empty);
+    }
+    if x.len() != y.len() {
+        return Err(ClassifyError::Dimension {
+            found: y.len(),
+            expected: x.len(),
+        });
     }
     for (k, v) in x.iter().enumerate() {
         if v.len() != layout.len() {

@@ -4,7 +4,7 @@
 //! A model file is one JSON header line ([`SvmHeader`]: format version, feature layout and
 //! set, library fingerprint, standardiser, hyper-parameters) followed by the LIBSVM text model.
 
-use crate::response::classify::{Classifier, ClassifyError, Standardiser, check_examples};
+use crate::response::classify::{Classifier, ClassifyError, Standardiser};
 use crate::response::features::{FeatureLayout, FeatureSet};
 use libsvm_rs::{KernelType, SvmNode, SvmParameterBuilder, SvmProblem, SvmType};
 use rand::SeedableRng;
@@ -210,14 +210,7 @@ impl SvmModel {
         entries: usize,
         grid: &SvmGrid,
     ) -> Result<(SvmModel, Vec<GridResult>), ClassifyError> {
-        check_examples(x, layout)?;
-        if x.len() != y.len() {
-            return Err(ClassifyError::Dimension {
-                found: y.len(),
-                expected: x.len(),
-            });
-        }
-        let standardiser = Standardiser::fit(x, layout, set)?;
+        let standardiser = Standardiser::fit(x, y, layout, set)?;
         let z: Vec<Vec<f64>> = x.iter().map(|v| standardiser.apply(v)).collect();
         let points = grid.points(standardiser.indices.len());
         let mut results = Vec::new();
@@ -420,15 +413,14 @@ impl Classifier for SvmModel {
     /// One-vs-one votes per entry (LIBSVM's rule: a pair's decision value > 0 votes for the
     /// first class), most first; ties keep the model's class order.
     fn rank(&self, x: &[f32]) -> Vec<(usize, f32)> {
-        if x.iter().any(|t| !t.is_finite()) {
+        let Some(z) = self.header.standardiser.standardise(x) else {
             return Vec::new();
-        }
+        };
         let m = &self.model;
         let n = m.nr_class;
         if n == 1 {
             return vec![(m.label[0] as usize, 1.0)];
         }
-        let z = self.header.standardiser.apply(x);
         let d = &self.dense;
         let (gamma, coef0, degree) = (m.param.gamma, m.param.coef0, m.param.degree);
         let kvalue: Vec<f64> =
