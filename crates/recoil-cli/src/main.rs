@@ -783,6 +783,7 @@ fn cmd_respond(
         }
     });
     let t = response.timings;
+    let names = library.entry_names();
     let value = json!({
         "impact": response.impact.map(|i| json!({"time_s": i.time_s, "body": i.body.name(), "impulse_ns": i.impulse_ns})),
         "entry": reaction.name,
@@ -797,7 +798,7 @@ fn cmd_respond(
         }),
         "regret": regret,
         "selection": choice.name(),
-        "votes": reaction.votes.iter().take(5).map(|(k, v)| json!({"entry": library.entry_names()[*k], "votes": v})).collect::<Vec<_>>(),
+        "votes": reaction.votes.iter().take(5).map(|(k, v)| json!({"entry": names[*k], "votes": v})).collect::<Vec<_>>(),
         "timings_ms": {"physics": t.physics, "features": t.features, "classify": t.classify, "align": t.align, "blend": t.blend, "total": t.total, "exhaustive": t.exhaustive},
         "frames": whole.frame_count(),
     });

@@ -52,6 +52,8 @@ pub enum DatasetError {
     },
     #[error("{0}")]
     Mismatch(String),
+    #[error("a record could not be written as JSON: {0}")]
+    Serialise(String),
     #[error("{path} exists: pass --resume to continue it, or remove it")]
     Exists { path: PathBuf },
     #[error("--count {0} is more than the {MAX_COUNT} scenarios one run may label")]
@@ -142,9 +144,9 @@ fn fnv(bytes: &[u8]) -> u64 {
 }
 
 /// `value` as one checked line.
-fn line<T: Serialize>(value: &T) -> String {
-    let json = serde_json::to_string(value).expect("dataset records serialise");
-    format!("{:016x} {json}\n", fnv(json.as_bytes()))
+fn line<T: Serialize>(value: &T) -> Result<String, DatasetError> {
+    let json = serde_json::to_string(value).map_err(|e| DatasetError::Serialise(e.to_string()))?;
+    Ok(format!("{:016x} {json}\n", fnv(json.as_bytes())))
 }
 
 /// The JSON of one checked line, or why not.
@@ -170,7 +172,8 @@ pub fn labeller_hash(responder: &Responder) -> String {
         c.min_reaction_s,
         c.search_span_s,
     ))
-    .expect("settings serialise");
+    // Plain numbers and structs always serialise; an empty string would still hash alike.
+    .unwrap_or_default();
     format!("{:016x}", fnv(json.as_bytes()))
 }
 
@@ -249,9 +252,9 @@ impl Dataset {
     pub fn save(&self, path: &Path) -> Result<(), DatasetError> {
         let tmp = path.with_extension("tmp");
         let mut out = String::new();
-        out.push_str(&line(&self.header));
+        out.push_str(&line(&self.header)?);
         for r in &self.rows {
-            out.push_str(&line(r));
+            out.push_str(&line(r)?);
         }
         std::fs::write(&tmp, out).map_err(io(&tmp))?;
         std::fs::rename(&tmp, path).map_err(io(path))
@@ -397,7 +400,7 @@ pub fn generate(
         f.set_len(good as u64).map_err(io(path))?;
         done.extend(old.rows.iter().map(|r| r.index));
     } else {
-        std::fs::write(path, line(&header)).map_err(io(path))?;
+        std::fs::write(path, line(&header)?).map_err(io(path))?;
     }
     let todo: Vec<u64> = (0..options.count)
         .filter(|&i| shard.holds(i) && !done.contains(&i))
@@ -420,7 +423,7 @@ pub fn generate(
                 scenario,
                 hit,
             };
-            let text = line(&row);
+            let text = line(&row)?;
             {
                 let mut f = writer.lock().unwrap_or_else(|e| e.into_inner());
                 f.write_all(text.as_bytes()).map_err(io(path))?;
