@@ -95,6 +95,9 @@ pub struct Library {
     pub entries: Vec<Entry>,
     pub base_motions: Vec<Motion>,
     pub opponent_motions: Vec<Motion>,
+    /// Get-up motions (lying on the ground → standing), for reactions that end lying down;
+    /// which one fits is chosen by window-error alignment, not by a label.
+    pub getup_motions: Vec<Motion>,
 }
 
 /// Why a library could not be loaded or queried.
@@ -126,6 +129,8 @@ struct Manifest {
     opponent: Vec<ClipSpec>,
     #[serde(default)]
     entry: Vec<EntrySpec>,
+    #[serde(default)]
+    getup: Vec<ClipSpec>,
 }
 
 #[derive(Deserialize)]
@@ -187,6 +192,8 @@ pub const EMBEDDED: &[(&str, &[u8])] = embed!(
     "cmu/90_16_fall_on_face_30fps.bvh",
     "deepmimic/humanoid3d_punch.bvh",
     "deepmimic/humanoid3d_walk.bvh",
+    "deepmimic/humanoid3d_getup_facedown.bvh",
+    "deepmimic/humanoid3d_getup_faceup.bvh",
 );
 
 /// The bytes of a shipped asset (path relative to `assets/`).
@@ -346,11 +353,17 @@ impl Library {
             .iter()
             .map(|o| motion(o, None))
             .collect::<Result<Vec<_>, _>>()?;
+        let getup_motions = manifest
+            .getup
+            .iter()
+            .map(|g| motion(g, None))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Library {
             character,
             entries,
             base_motions,
             opponent_motions,
+            getup_motions,
         })
     }
 
