@@ -5,6 +5,7 @@ use crate::motion::ClipError;
 use crate::motion::bvh::BvhError;
 use crate::motion::retarget::RetargetError;
 use crate::render::RenderError;
+use crate::runtime::RuntimeError;
 
 /// Any recoil error. Each variant's message is one readable line naming the file, the line
 /// (where there is one) and the cause.
@@ -20,4 +21,6 @@ pub enum Error {
     Library(#[from] LibraryError),
     #[error(transparent)]
     Render(#[from] RenderError),
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
 }

@@ -63,12 +63,14 @@
 
 pub mod character;
 pub mod error;
+pub mod hash;
 pub mod library;
 pub mod motion;
 pub mod physics;
 pub mod plots;
 pub mod render;
 pub mod response;
+pub mod runtime;
 pub mod training;
 
 pub use character::{BODY_COUNT, Body, Character};

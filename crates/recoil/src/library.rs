@@ -370,13 +370,8 @@ impl Library {
     /// A fingerprint of the reaction entries (names, mirrors, strategies and every pose's
     /// bits, FNV-1a): datasets and models made on another library refuse to load.
     pub fn fingerprint(&self) -> String {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut eat = |bytes: &[u8]| {
-            for b in bytes {
-                h ^= *b as u64;
-                h = h.wrapping_mul(0x0100_0000_01b3);
-            }
-        };
+        let mut h = crate::hash::Fnv1a::default();
+        let mut eat = |bytes: &[u8]| h.write(bytes);
         for e in &self.entries {
             eat(e.name.as_bytes());
             eat(&[u8::from(e.mirrored), e.strategy as u8]);
@@ -392,7 +387,7 @@ impl Library {
                 }
             }
         }
-        format!("{h:016x}")
+        format!("{:016x}", h.finish())
     }
 
     /// Display names of the entries, in order (`name` or `name (mirrored)`).

@@ -3,7 +3,7 @@
 
 use crate::character::Body;
 use crate::motion::HeadingFrame;
-use crate::physics::ragdoll::{GROUP_GROUND, GROUP_RAGDOLL, GROUP_STRIKER, World};
+use crate::physics::ragdoll::{GROUP_GROUND, GROUP_RAGDOLL, GROUP_STRIKER, Owner, World, WorldState};
 use glam::Vec3;
 use rapier3d::parry::query::ShapeCastOptions;
 use rapier3d::prelude::*;
@@ -79,7 +79,9 @@ pub struct Ball {
     pub target: Body,
 }
 
-fn check(
+/// `value` is finite and inside `range`, or the typed error naming `field` (the one range
+/// check every input of the library goes through).
+pub fn check_range(
     field: &'static str,
     value: f32,
     range: &RangeInclusive<f32>,
@@ -101,12 +103,12 @@ fn check(
 impl Ball {
     /// Checks every field against its range.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        check("mass", self.mass, &BALL_MASS_RANGE)?;
-        check("radius", self.radius, &BALL_RADIUS_RANGE)?;
-        check("speed", self.speed, &BALL_SPEED_RANGE)?;
-        check("azimuth", self.launch_azimuth, &BALL_AZIMUTH_RANGE)?;
-        check("height", self.launch_height, &BALL_HEIGHT_RANGE)?;
-        check("distance", self.launch_distance, &BALL_DISTANCE_RANGE)
+        check_range("mass", self.mass, &BALL_MASS_RANGE)?;
+        check_range("radius", self.radius, &BALL_RADIUS_RANGE)?;
+        check_range("speed", self.speed, &BALL_SPEED_RANGE)?;
+        check_range("azimuth", self.launch_azimuth, &BALL_AZIMUTH_RANGE)?;
+        check_range("height", self.launch_height, &BALL_HEIGHT_RANGE)?;
+        check_range("distance", self.launch_distance, &BALL_DISTANCE_RANGE)
     }
 
     /// Parses `mass=5,radius=0.11,speed=8,azimuth=30,height=1.3,target=chest[,distance=4]`;
@@ -200,9 +202,16 @@ pub struct BallHandle {
     pub radius: f32,
 }
 
-/// Adds `ball` to `world` at `position` with `velocity` (CCD on).
-pub fn spawn_ball(world: &mut World, ball: &Ball, position: Vec3, velocity: Vec3) -> BallHandle {
-    let s = &mut world.state;
+/// Adds a ball of `mass` (kg) and `radius` (m) to `s` at `position` with `velocity` (CCD on),
+/// its collider owned by `owner`.
+pub fn spawn_ball(
+    s: &mut WorldState,
+    mass: f32,
+    radius: f32,
+    position: Vec3,
+    velocity: Vec3,
+    owner: Owner,
+) -> BallHandle {
     let body = s.bodies.insert(
         RigidBodyBuilder::dynamic()
             .translation(position)
@@ -210,13 +219,10 @@ pub fn spawn_ball(world: &mut World, ball: &Ball, position: Vec3, velocity: Vec3
             .ccd_enabled(true)
             .can_sleep(false),
     );
-    let inertia = 0.4 * ball.mass * ball.radius * ball.radius;
-    let collider = ColliderBuilder::ball(ball.radius)
-        .mass_properties(MassProperties::new(
-            Vec3::ZERO,
-            ball.mass,
-            Vec3::splat(inertia),
-        ))
+    let inertia = 0.4 * mass * radius * radius;
+    let collider = ColliderBuilder::ball(radius)
+        .mass_properties(MassProperties::new(Vec3::ZERO, mass, Vec3::splat(inertia)))
+        .user_data(owner.user_data())
         .restitution(BALL_RESTITUTION)
         .friction(BALL_FRICTION)
         .collision_groups(InteractionGroups::new(
@@ -230,13 +236,12 @@ pub fn spawn_ball(world: &mut World, ball: &Ball, position: Vec3, velocity: Vec3
     BallHandle {
         body,
         collider,
-        radius: ball.radius,
+        radius,
     }
 }
 
-/// A query pipeline that sees only the ragdoll's colliders (for strikers' look-ahead casts).
-pub fn ragdoll_query(world: &World) -> QueryPipeline<'_> {
-    let s = &world.state;
+/// A query pipeline that sees only ragdoll colliders (for strikers' look-ahead casts).
+pub fn ragdoll_query(s: &WorldState) -> QueryPipeline<'_> {
     let filter = QueryFilter::new().groups(InteractionGroups::new(
         GROUP_STRIKER,
         GROUP_RAGDOLL,
@@ -250,14 +255,24 @@ pub fn ragdoll_query(world: &World) -> QueryPipeline<'_> {
     )
 }
 
-/// The ragdoll body the ball will touch within `horizon` seconds at its current velocity, if any
-/// (a shape cast against the ragdoll's colliders).
-pub fn ball_will_hit(world: &World, ball: &BallHandle, horizon: f32) -> Option<Body> {
-    let b = &world.state.bodies[ball.body];
-    let query = ragdoll_query(world);
+/// The ragdoll collider a ball will touch within `horizon` seconds at its current velocity,
+/// if any (a shape cast through `query`, a [`ragdoll_query`] of `s`).
+pub fn ball_cast(
+    query: &QueryPipeline,
+    s: &WorldState,
+    ball: &BallHandle,
+    horizon: f32,
+) -> Option<ColliderHandle> {
+    let b = &s.bodies[ball.body];
     let options = ShapeCastOptions::with_max_time_of_impact(horizon);
-    let (collider, _) =
-        query.cast_shape(b.position(), b.linvel(), &Ball::shape(ball.radius), options)?;
+    query
+        .cast_shape(b.position(), b.linvel(), &Ball::shape(ball.radius), options)
+        .map(|(collider, _)| collider)
+}
+
+/// The ragdoll body the ball will touch within `horizon` seconds at its current velocity, if any.
+pub fn ball_will_hit(world: &World, ball: &BallHandle, horizon: f32) -> Option<Body> {
+    let collider = ball_cast(&ragdoll_query(&world.state), &world.state, ball, horizon)?;
     body_of_collider(world, collider)
 }
 

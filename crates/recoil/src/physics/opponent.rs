@@ -106,6 +106,44 @@ fn full_extension(character: &Character, clip: &Clip) -> (f32, Vec3) {
     (best.0, best.2)
 }
 
+/// Where the punch clip goes: a turn about +Y and a ground shift of its poses, and the time
+/// of its full extension.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PunchPlacement {
+    pub turn: Quat,
+    pub shift: Vec3,
+    pub reach_time: f32,
+}
+
+/// Places `clip` (the punch) so that its fist reaches `target_at(reach time)` from the side
+/// `opponent.azimuth` of `target_heading_at(reach time)` (a yaw; times are seconds from the
+/// punch's start).
+pub fn punch_placement(
+    character: &Character,
+    clip: &Clip,
+    opponent: &Opponent,
+    target_at: impl Fn(f32) -> Vec3,
+    target_heading_at: impl Fn(f32) -> f32,
+) -> PunchPlacement {
+    let (reach_time, fist) = full_extension(character, clip);
+    let aim = target_at(reach_time);
+    // From the target toward where the opponent stands; the opponent faces back along it.
+    let side =
+        Quat::from_rotation_y(target_heading_at(reach_time) + opponent.azimuth.to_radians())
+            * Vec3::Z;
+    let facing = (-side).x.atan2((-side).z);
+    let clip_yaw = heading_yaw(clip.sample(reach_time).rotations[0]);
+    let turn = Quat::from_rotation_y(facing - clip_yaw);
+    let goal = aim - side * opponent.depth;
+    let mut shift = goal - turn * fist;
+    shift.y = 0.0;
+    PunchPlacement {
+        turn,
+        shift,
+        reach_time,
+    }
+}
+
 impl OpponentRig {
     /// Places `clip` (the punch) so that its fist reaches `target_at(reach time)` from the
     /// side `opponent.azimuth` of `target_heading_at(reach time)` (a yaw), and adds its arms to
@@ -118,18 +156,11 @@ impl OpponentRig {
         target_at: impl Fn(f32) -> Vec3,
         target_heading_at: impl Fn(f32) -> f32,
     ) -> OpponentRig {
-        let (reach_time, fist) = full_extension(character, clip);
-        let aim = target_at(reach_time);
-        // From the target toward where the opponent stands; the opponent faces back along it.
-        let side =
-            Quat::from_rotation_y(target_heading_at(reach_time) + opponent.azimuth.to_radians())
-                * Vec3::Z;
-        let facing = (-side).x.atan2((-side).z);
-        let clip_yaw = heading_yaw(clip.sample(reach_time).rotations[0]);
-        let turn = Quat::from_rotation_y(facing - clip_yaw);
-        let goal = aim - side * opponent.depth;
-        let mut shift = goal - turn * fist;
-        shift.y = 0.0;
+        let PunchPlacement {
+            turn,
+            shift,
+            reach_time,
+        } = punch_placement(character, clip, opponent, target_at, target_heading_at);
         let mut rig = OpponentRig {
             clip: clip.clone(),
             turn,
@@ -196,7 +227,7 @@ impl OpponentRig {
     ) -> Option<Body> {
         let s = &world.state;
         let later = self.transforms(character, t + horizon);
-        let query = ragdoll_query(world);
+        let query = ragdoll_query(&world.state);
         for (b, h, c) in &self.bodies {
             let now = s.bodies[*h].translation();
             let velocity = (later[b.index()].position - now) / horizon;

@@ -19,6 +19,61 @@ pub const GROUP_GROUND: Group = Group::GROUP_2;
 /// Collision group of projectiles and opponents' fists.
 pub const GROUP_STRIKER: Group = Group::GROUP_3;
 
+/// Who a collider belongs to, as stored in its `user_data` (so contact pairs and casts can be
+/// traced back to an actor's body or a thrown ball).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Owner {
+    /// Body `body` of the ragdoll tagged `tag` (one tag per character in a world).
+    Ragdoll { tag: u32, body: Body },
+    /// Striker number `index` (a thrown ball in a runtime stage).
+    Striker(u32),
+    /// The ground, or anything else.
+    Other,
+}
+
+const OWNER_RAGDOLL: u128 = 1 << 100;
+const OWNER_STRIKER: u128 = 2 << 100;
+
+impl Owner {
+    /// The `user_data` value that encodes this owner.
+    pub fn user_data(self) -> u128 {
+        match self {
+            Owner::Ragdoll { tag, body } => OWNER_RAGDOLL | (tag as u128) << 8 | body.index() as u128,
+            Owner::Striker(i) => OWNER_STRIKER | i as u128,
+            Owner::Other => 0,
+        }
+    }
+
+    /// The owner a `user_data` value encodes.
+    pub fn from_user_data(data: u128) -> Owner {
+        match data & (3 << 100) {
+            OWNER_RAGDOLL => match Body::from_index((data & 0xff) as usize) {
+                Some(body) => Owner::Ragdoll {
+                    tag: (data >> 8) as u32,
+                    body,
+                },
+                None => Owner::Other,
+            },
+            OWNER_STRIKER => Owner::Striker(data as u32),
+            _ => Owner::Other,
+        }
+    }
+}
+
+/// Contact filter of every world with ragdolls: the bodies of one ragdoll never touch each
+/// other (the trunk capsules overlap; the joints hold them), bodies of different ragdolls do.
+pub struct RagdollHooks;
+
+impl PhysicsHooks for RagdollHooks {
+    fn filter_contact_pair(&self, context: &PairFilterContext) -> Option<SolverFlags> {
+        let owner = |h: ColliderHandle| Owner::from_user_data(context.colliders[h].user_data);
+        match (owner(context.collider1), owner(context.collider2)) {
+            (Owner::Ragdoll { tag: a, .. }, Owner::Ragdoll { tag: b, .. }) if a == b => None,
+            _ => Some(SolverFlags::COMPUTE_RIGID_IMPULSES),
+        }
+    }
+}
+
 /// Physics settings. Defaults are named constants below.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct PhysicsConfig {
@@ -131,36 +186,10 @@ pub(crate) fn shape_collider(shape: &Shape) -> ColliderBuilder {
 impl World {
     /// A world with a ground plane (y = 0) and `character` as a kinematic ragdoll in `pose`.
     pub fn new(character: &Character, pose: &Pose, config: PhysicsConfig) -> World {
-        let mut state = WorldState {
-            bodies: RigidBodySet::new(),
-            colliders: ColliderSet::new(),
-            impulse_joints: ImpulseJointSet::new(),
-            multibody_joints: MultibodyJointSet::new(),
-            soft_bodies: SoftBodySet::new(),
-            islands: IslandManager::new(),
-            broad_phase: BroadPhaseBvh::new(),
-            narrow_phase: NarrowPhase::new(),
-            ccd_solver: CCDSolver::new(),
-            time: 0.0,
-        };
-        let ground = state.colliders.insert(
-            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Y))
-                .friction(config.ground_friction)
-                .restitution(config.ground_restitution)
-                .collision_groups(InteractionGroups::new(
-                    GROUP_GROUND,
-                    GROUP_RAGDOLL | GROUP_STRIKER,
-                    InteractionTestMode::And,
-                )),
-        );
-        let ragdoll = insert_ragdoll(&mut state, character, pose, &config);
-        let params = IntegrationParameters {
-            dt: 1.0 / config.rate_hz,
-            num_solver_iterations: config.solver_iterations,
-            num_internal_pgs_iterations: config.internal_pgs_iterations,
-            warmstart_joints: config.warmstart_joints,
-            ..IntegrationParameters::default()
-        };
+        let mut state = empty_state();
+        let ground = insert_ground(&mut state, &config);
+        let ragdoll = insert_ragdoll(&mut state, character, pose, &config, 0);
+        let params = config.integration_parameters();
         World {
             state,
             ragdoll,
@@ -178,31 +207,19 @@ impl World {
 
     /// Advances the world one step.
     pub fn step(&mut self) {
-        let s = &mut self.state;
-        self.pipeline.step(
-            self.config.gravity,
+        step_state(
+            &mut self.pipeline,
             &self.params,
-            &mut s.islands,
-            &mut s.broad_phase,
-            &mut s.narrow_phase,
-            &mut s.bodies,
-            &mut s.colliders,
-            &mut s.impulse_joints,
-            &mut s.multibody_joints,
-            &mut s.soft_bodies,
-            &mut s.ccd_solver,
-            &(),
-            &(),
+            self.config.gravity,
+            &mut self.state,
         );
-        s.time += self.params.dt;
     }
 
     /// Moves the kinematic ragdoll so that it reaches `pose` at the end of the next step.
     pub fn set_kinematic_target(&mut self, character: &Character, pose: &Pose) {
         let transforms = forward_kinematics(character, pose);
-        for (h, t) in self.ragdoll.bodies.iter().zip(&transforms) {
-            self.state.bodies[*h].set_next_kinematic_position(pose3(t.position, t.rotation));
-        }
+        self.ragdoll
+            .set_kinematic_targets(&mut self.state, &transforms);
     }
 
     /// Places the ragdoll in `pose` with body `velocities` and makes every body dynamic.
@@ -213,13 +230,8 @@ impl World {
         velocities: &[BodyVelocity; BODY_COUNT],
     ) {
         let transforms = forward_kinematics(character, pose);
-        for ((h, t), v) in self.ragdoll.bodies.iter().zip(&transforms).zip(velocities) {
-            let body = &mut self.state.bodies[*h];
-            body.set_body_type(RigidBodyType::Dynamic, true);
-            body.set_position(pose3(t.position, t.rotation), true);
-            body.set_linvel(v.linear, true);
-            body.set_angvel(v.angular, true);
-        }
+        self.ragdoll
+            .make_dynamic(&mut self.state, &transforms, velocities);
     }
 
     /// Makes `body` kinematic again (e.g. to pin the root while the rest simulates); move it
@@ -231,29 +243,17 @@ impl World {
 
     /// True once the ragdoll simulates (after [`World::make_dynamic`]).
     pub fn is_dynamic(&self) -> bool {
-        self.state.bodies[self.ragdoll.bodies[0]].is_dynamic()
+        self.ragdoll.is_dynamic(&self.state)
     }
 
     /// Every body's frame in the world now.
     pub fn body_transforms(&self) -> [BodyTransform; BODY_COUNT] {
-        std::array::from_fn(|i| {
-            let p = self.state.bodies[self.ragdoll.bodies[i]].position();
-            BodyTransform {
-                position: p.translation,
-                rotation: p.rotation,
-            }
-        })
+        self.ragdoll.transforms(&self.state)
     }
 
     /// Every body's velocity now (linear at the centre of mass).
     pub fn body_velocities(&self) -> [BodyVelocity; BODY_COUNT] {
-        std::array::from_fn(|i| {
-            let b = &self.state.bodies[self.ragdoll.bodies[i]];
-            BodyVelocity {
-                linear: b.linvel(),
-                angular: b.angvel(),
-            }
-        })
+        self.ragdoll.velocities(&self.state)
     }
 
     /// The ragdoll's pose now: root at the pelvis' origin, local rotations from body rotations.
@@ -272,18 +272,166 @@ impl World {
     }
 }
 
-/// Inserts `character` into `state` as a kinematic ragdoll in `pose` (more than one may share
-/// a world).
+impl PhysicsConfig {
+    /// Rapier's integration parameters for these settings.
+    pub fn integration_parameters(&self) -> IntegrationParameters {
+        IntegrationParameters {
+            dt: 1.0 / self.rate_hz,
+            num_solver_iterations: self.solver_iterations,
+            num_internal_pgs_iterations: self.internal_pgs_iterations,
+            warmstart_joints: self.warmstart_joints,
+            ..IntegrationParameters::default()
+        }
+    }
+}
+
+/// An empty world state (no bodies, time 0).
+pub fn empty_state() -> WorldState {
+    WorldState {
+        bodies: RigidBodySet::new(),
+        colliders: ColliderSet::new(),
+        impulse_joints: ImpulseJointSet::new(),
+        multibody_joints: MultibodyJointSet::new(),
+        soft_bodies: SoftBodySet::new(),
+        islands: IslandManager::new(),
+        broad_phase: BroadPhaseBvh::new(),
+        narrow_phase: NarrowPhase::new(),
+        ccd_solver: CCDSolver::new(),
+        time: 0.0,
+    }
+}
+
+/// Inserts the ground (the half-space y ≤ 0) into `state`.
+pub fn insert_ground(state: &mut WorldState, config: &PhysicsConfig) -> ColliderHandle {
+    state.colliders.insert(
+        ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Y))
+            .friction(config.ground_friction)
+            .restitution(config.ground_restitution)
+            .collision_groups(InteractionGroups::new(
+                GROUP_GROUND,
+                GROUP_RAGDOLL | GROUP_STRIKER,
+                InteractionTestMode::And,
+            )),
+    )
+}
+
+/// Advances `state` one step of `params.dt` with the ragdoll contact filter ([`RagdollHooks`]).
+pub fn step_state(
+    pipeline: &mut PhysicsPipeline,
+    params: &IntegrationParameters,
+    gravity: Vec3,
+    s: &mut WorldState,
+) {
+    pipeline.step(
+        gravity,
+        params,
+        &mut s.islands,
+        &mut s.broad_phase,
+        &mut s.narrow_phase,
+        &mut s.bodies,
+        &mut s.colliders,
+        &mut s.impulse_joints,
+        &mut s.multibody_joints,
+        &mut s.soft_bodies,
+        &mut s.ccd_solver,
+        &RagdollHooks,
+        &(),
+    );
+    s.time += params.dt;
+}
+
+impl Ragdoll {
+    /// Every body's frame in `state` now.
+    pub fn transforms(&self, state: &WorldState) -> [BodyTransform; BODY_COUNT] {
+        std::array::from_fn(|i| {
+            let p = state.bodies[self.bodies[i]].position();
+            BodyTransform {
+                position: p.translation,
+                rotation: p.rotation,
+            }
+        })
+    }
+
+    /// Every body's velocity in `state` now (linear at the centre of mass).
+    pub fn velocities(&self, state: &WorldState) -> [BodyVelocity; BODY_COUNT] {
+        std::array::from_fn(|i| {
+            let b = &state.bodies[self.bodies[i]];
+            BodyVelocity {
+                linear: b.linvel(),
+                angular: b.angvel(),
+            }
+        })
+    }
+
+    /// True while the ragdoll simulates (its bodies are dynamic).
+    pub fn is_dynamic(&self, state: &WorldState) -> bool {
+        state.bodies[self.bodies[0]].is_dynamic()
+    }
+
+    /// Places every body at `transforms` with `velocities` and makes it dynamic.
+    pub fn make_dynamic(
+        &self,
+        state: &mut WorldState,
+        transforms: &[BodyTransform; BODY_COUNT],
+        velocities: &[BodyVelocity; BODY_COUNT],
+    ) {
+        for ((h, t), v) in self.bodies.iter().zip(transforms).zip(velocities) {
+            let body = &mut state.bodies[*h];
+            body.set_body_type(RigidBodyType::Dynamic, true);
+            body.set_position(pose3(t.position, t.rotation), true);
+            body.set_linvel(v.linear, true);
+            body.set_angvel(v.angular, true);
+        }
+    }
+
+    /// Makes every body kinematic (position-based), staying where it is.
+    pub fn make_kinematic(&self, state: &mut WorldState) {
+        for h in &self.bodies {
+            state.bodies[*h].set_body_type(RigidBodyType::KinematicPositionBased, true);
+        }
+    }
+
+    /// Moves the kinematic bodies so that they reach `transforms` at the end of the next step.
+    pub fn set_kinematic_targets(
+        &self,
+        state: &mut WorldState,
+        transforms: &[BodyTransform; BODY_COUNT],
+    ) {
+        for (h, t) in self.bodies.iter().zip(transforms) {
+            state.bodies[*h].set_next_kinematic_position(pose3(t.position, t.rotation));
+        }
+    }
+
+    /// Removes the ragdoll's bodies, colliders and joints from `state`.
+    pub fn remove(&self, state: &mut WorldState) {
+        for h in &self.bodies {
+            state.bodies.remove(
+                *h,
+                &mut state.islands,
+                &mut state.colliders,
+                &mut state.impulse_joints,
+                &mut state.multibody_joints,
+                &mut state.soft_bodies,
+                true,
+            );
+        }
+    }
+}
+
+/// Inserts `character` into `state` as a kinematic ragdoll in `pose`, its colliders tagged
+/// `tag` ([`Owner::Ragdoll`]): more than one may share a world, each touching the others but
+/// not itself ([`RagdollHooks`]).
 pub fn insert_ragdoll(
     state: &mut WorldState,
     character: &Character,
     pose: &Pose,
     config: &PhysicsConfig,
+    tag: u32,
 ) -> Ragdoll {
     let transforms = forward_kinematics(character, pose);
     let groups = InteractionGroups::new(
         GROUP_RAGDOLL,
-        GROUP_GROUND | GROUP_STRIKER,
+        GROUP_GROUND | GROUP_STRIKER | GROUP_RAGDOLL,
         InteractionTestMode::And,
     );
     let mut bodies = [RigidBodyHandle::invalid(); BODY_COUNT];
@@ -306,7 +454,13 @@ pub fn insert_ragdoll(
             .friction(config.body_friction)
             .restitution(config.body_restitution)
             .collision_groups(groups)
-            .user_data(i as u128);
+            .active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS)
+            // Kinematic characters touching each other (an opponent's punch, two walkers
+            // bumping) are contacts too: the runtime reads them as hits.
+            .active_collision_types(
+                ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_KINEMATIC,
+            )
+            .user_data(Owner::Ragdoll { tag, body: b }.user_data());
         colliders[i] = state
             .colliders
             .insert_with_parent(collider, bodies[i], &mut state.bodies);

@@ -252,7 +252,14 @@ pub fn simulate_with(
             };
             let (start, velocity, flight) = ball.launch(&heading, config.physics.gravity, aim);
             Striker::Ball(
-                spawn_ball(&mut world, ball, start, velocity),
+                spawn_ball(
+                    &mut world.state,
+                    ball.mass,
+                    ball.radius,
+                    start,
+                    velocity,
+                    crate::physics::ragdoll::Owner::Striker(0),
+                ),
                 flight + MISS_GRACE_S,
             )
         }

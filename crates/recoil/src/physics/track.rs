@@ -3,7 +3,8 @@
 
 use crate::character::{BODY_COUNT, Body, Character};
 use crate::motion::{BodyTransform, BodyVelocity, Clip, ClipError, Pose};
-use crate::physics::ragdoll::{World, WorldState};
+use crate::physics::ragdoll::{Ragdoll, World, WorldState};
+use rapier3d::prelude::ColliderHandle;
 use glam::Vec3;
 
 /// One recorded frame (world frame, metres, m/s, rad/s).
@@ -40,8 +41,27 @@ impl TrackFrame {
         time: f32,
         contact_impulse: f32,
     ) -> TrackFrame {
-        let bodies = world.body_transforms();
-        let velocities = world.body_velocities();
+        TrackFrame::record_ragdoll(
+            &world.state,
+            &world.ragdoll,
+            world.ground,
+            character,
+            time,
+            contact_impulse,
+        )
+    }
+
+    /// Reads the frame of any `ragdoll` of a world `state` with the `ground` collider.
+    pub fn record_ragdoll(
+        state: &WorldState,
+        ragdoll: &Ragdoll,
+        ground: ColliderHandle,
+        character: &Character,
+        time: f32,
+        contact_impulse: f32,
+    ) -> TrackFrame {
+        let bodies = ragdoll.transforms(state);
+        let velocities = ragdoll.velocities(state);
         let mut mass = 0.0;
         let (mut com, mut com_v) = (Vec3::ZERO, Vec3::ZERO);
         for i in 0..BODY_COUNT {
@@ -51,10 +71,9 @@ impl TrackFrame {
             mass += m.mass;
         }
         let touching = |b: Body| {
-            world
-                .state
+            state
                 .narrow_phase
-                .contact_pair(world.ragdoll.colliders[b.index()], world.ground)
+                .contact_pair(ragdoll.colliders[b.index()], ground)
                 .is_some_and(|p| p.has_any_active_contact())
         };
         TrackFrame {
@@ -88,13 +107,8 @@ impl Track {
 
     /// A hash of every recorded number's bits (FNV-1a): equal hashes mean bit-identical tracks.
     pub fn bit_hash(&self) -> u64 {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        let mut eat = |x: f32| {
-            for byte in x.to_bits().to_le_bytes() {
-                h ^= byte as u64;
-                h = h.wrapping_mul(0x0100_0000_01b3);
-            }
-        };
+        let mut h = crate::hash::Fnv1a::default();
+        let mut eat = |x: f32| h.write_f32(x);
         for f in &self.frames {
             eat(f.time);
             for (t, v) in f.bodies.iter().zip(&f.velocities) {
@@ -114,7 +128,7 @@ impl Track {
                 u8::from(f.foot_contacts[0]) + 2 * u8::from(f.foot_contacts[1]),
             ));
         }
-        h
+        h.finish()
     }
 
     /// Fastest body speed over the track, m/s.

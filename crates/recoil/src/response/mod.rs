@@ -7,6 +7,7 @@ pub mod bfgs;
 pub mod blend;
 pub mod classify;
 pub mod features;
+pub mod lookahead;
 pub mod pipeline;
 
 pub use pipeline::{

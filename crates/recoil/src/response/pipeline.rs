@@ -7,14 +7,15 @@ use crate::library::{Library, Strategy};
 use crate::motion::{Clip, ClipError, Pose};
 use crate::physics::controller::ControllerConfig;
 use crate::physics::simulate::{
-    Impact, ImpactInfo, Scenario, Simulation, SimulationConfig, SimulationError, TargetPlan,
-    simulate, simulate_with,
+    Impact, ImpactInfo, Scenario, Simulation, SimulationConfig, SimulationError, simulate,
+    simulate_with,
 };
 use crate::response::align::{
     AlignError, Alignment, GroundTransform, MotionFeatures, SearchConfig, WindowConfig, exhaustive,
     optimised, window_error,
 };
 use crate::response::blend::eased;
+use crate::response::lookahead::Lookahead;
 use crate::response::features::{FeatureError, FeatureLayout};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -170,39 +171,6 @@ pub struct Responder {
 
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1000.0
-}
-
-/// Lookahead targets: from the decision frame to fs, the held pose slerps toward the clip
-/// frames fm − (fs − f) (ease in/out); from fs on, the clip itself.
-struct Lookahead<'a> {
-    held: Pose,
-    clip: &'a Clip,
-    decision: f32,
-    fs: f32,
-    fm: f32,
-    fps: f32,
-    /// Shortest ramp from the held pose to the clip, frames.
-    ramp_frames: f32,
-    gains: ControllerConfig,
-}
-
-impl TargetPlan for Lookahead<'_> {
-    fn start(&self) -> f32 {
-        self.decision / self.fps
-    }
-
-    fn gains(&self) -> &ControllerConfig {
-        &self.gains
-    }
-
-    fn target(&self, t: f32) -> Pose {
-        let f = t * self.fps;
-        let clip_pose = self.clip.sample_frame(self.fm - (self.fs - f));
-        // The ramp lasts until fs, and at least a window: a choice at (or before) the decision
-        // instant must not yank the servos onto the clip within a frame.
-        let span = (self.fs - self.decision).max(self.ramp_frames);
-        eased(&self.held, &clip_pose, (f - self.decision) / span)
-    }
 }
 
 impl Responder {

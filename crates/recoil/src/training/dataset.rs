@@ -133,15 +133,7 @@ pub struct Dataset {
     pub rows: Vec<Row>,
 }
 
-/// FNV-1a 64-bit.
-fn fnv(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= *b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
+use crate::hash::fnv1a as fnv;
 
 /// `value` as one checked line.
 fn line<T: Serialize>(value: &T) -> Result<String, DatasetError> {

@@ -1,0 +1,642 @@
+//! One actor: a character on a stage, its bodies in the stage's world, and its state machine
+//! (DESIGN "The runtime"):
+//! mocap → contact → ragdoll (pass-1 gains, live features) → decision → lookahead → blend →
+//! reaction clip → recovery (→ get-up) → mocap; a contact in any state restarts at ragdoll from
+//! the current bodies and velocities.
+
+use crate::character::{BODY_COUNT, Body, Character};
+use crate::motion::heading::heading_yaw;
+use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
+use crate::physics::ragdoll::{Ragdoll, WorldState, pose_from_transforms};
+use crate::physics::track::TrackFrame;
+use crate::response::align::GroundTransform;
+use crate::response::blend::eased;
+use crate::response::lookahead::Lookahead;
+use crate::runtime::reactor::{Decision, MotionRef, Reactor};
+use glam::Vec3;
+use rapier3d::prelude::ColliderHandle;
+use serde::Serialize;
+
+/// An actor's handle on its stage (never reused).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub struct ActorId(pub u32);
+
+/// Where an actor is in its state machine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActorState {
+    /// Playing its base motion (or an opponent's punch) kinematically.
+    Mocap,
+    /// Simulated with the pass-1 servos since a contact, until the decision.
+    Ragdoll,
+    /// Simulated with the lookahead servos steering toward the chosen clip.
+    Lookahead,
+    /// Simulated, the output blending from the simulation into the aligned clip.
+    Blend,
+    /// Playing the reaction clip kinematically.
+    Clip,
+    /// Blending out of a clip into a get-up or the base motion.
+    Recovery,
+    /// Playing a get-up clip.
+    GetUp,
+}
+
+impl ActorState {
+    /// The snake_case name used in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            ActorState::Mocap => "mocap",
+            ActorState::Ragdoll => "ragdoll",
+            ActorState::Lookahead => "lookahead",
+            ActorState::Blend => "blend",
+            ActorState::Clip => "clip",
+            ActorState::Recovery => "recovery",
+            ActorState::GetUp => "get_up",
+        }
+    }
+
+    /// True while the actor's bodies are simulated.
+    pub fn is_dynamic(self) -> bool {
+        matches!(
+            self,
+            ActorState::Ragdoll | ActorState::Lookahead | ActorState::Blend
+        )
+    }
+}
+
+/// A motion played kinematically at a clip frame, placed on the ground.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Playback {
+    pub motion: MotionRef,
+    /// Fractional frame into the motion's clip.
+    pub frame: f32,
+    pub place: GroundTransform,
+}
+
+impl Playback {
+    /// The placed pose now.
+    pub fn pose(&self, reactor: &Reactor) -> Pose {
+        self.place
+            .apply(&reactor.clip(self.motion).sample_frame(self.frame))
+    }
+}
+
+/// The root's ground-plane position and heading yaw of a pose (the alignment's anchor).
+pub fn anchor(pose: &Pose) -> (Vec3, f32) {
+    (
+        Vec3::new(pose.root_position.x, 0.0, pose.root_position.z),
+        heading_yaw(pose.rotations[0]),
+    )
+}
+
+/// What a kinematic transition blends from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Source {
+    /// A motion that keeps playing through the transition.
+    Play(Playback),
+    /// A pose held (where a simulation was left).
+    Hold(Pose),
+}
+
+/// A kinematic blend (ease in/out) from a source into the actor's playback.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Transition {
+    pub from: Source,
+    /// Frames since the start, and the length, frames.
+    pub done: f32,
+    pub length: f32,
+}
+
+/// The chosen reaction being steered into.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Plan {
+    pub entry: usize,
+    pub fs: f32,
+    pub fm: f32,
+    /// Frames after contact of the decision.
+    pub decision: f32,
+    /// The simulated pose at the decision.
+    pub held: Pose,
+    /// The clip's placement, fixed when the blend starts.
+    pub place: Option<GroundTransform>,
+}
+
+/// How the actor moves now.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Mode {
+    Kinematic {
+        play: Playback,
+        transition: Option<Transition>,
+    },
+    /// Simulated since a contact at stage time `contact` (s).
+    Dynamic {
+        contact: f64,
+        held: Pose,
+        plan: Option<Plan>,
+    },
+}
+
+/// What happened to an actor during a step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum EventKind {
+    /// Something hit it: `body`, and whether it was already reacting (a repeat hit).
+    Contact { body: Body, rehit: bool },
+    /// The reaction chosen at the decision instant.
+    Decided {
+        entry: usize,
+        mirrored: bool,
+        fs: f32,
+        fm: f32,
+        error: f32,
+        /// The selector's three best (entry, votes); entry `usize::MAX` where fewer voted.
+        votes: [(usize, f32); 3],
+        /// The decision's cost (features + classify + look-ahead simulation + align), ms.
+        spike_ms: f32,
+    },
+    /// The decision failed (its error is in the log of [`crate::runtime::Stage::last_error`]);
+    /// the actor recovers from where it is.
+    DecisionFailed,
+    /// The output starts blending from the simulation into the clip.
+    BlendStarted,
+    /// The reaction clip plays kinematically.
+    ClipStarted,
+    /// The clip ended: blending into a get-up (`getup`) or the base motion.
+    Recovering { getup: bool },
+    /// A get-up clip plays.
+    GetUpStarted,
+    /// A get-up ended standing.
+    GotUp,
+    /// Back on the base motion after a hit.
+    BackToBase,
+}
+
+/// One event: which actor, when (stage time at the end of the physics step, s), what.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Event {
+    pub actor: ActorId,
+    pub time: f64,
+    pub kind: EventKind,
+}
+
+/// A character on a stage.
+#[derive(Clone, Debug)]
+pub struct Actor {
+    pub(crate) id: ActorId,
+    /// Index of its base motion in the library.
+    pub(crate) base: usize,
+    pub(crate) ragdoll: Ragdoll,
+    pub(crate) state: ActorState,
+    pub(crate) mode: Mode,
+    pub(crate) pose: Pose,
+    pub(crate) transforms: [BodyTransform; BODY_COUNT],
+    pub(crate) previous: [BodyTransform; BODY_COUNT],
+    /// Live frames since the last contact (clip rate), until the decision.
+    pub(crate) track: Vec<TrackFrame>,
+    /// The latest decision.
+    pub(crate) decision: Option<Decision>,
+    /// The last striker that hit it (ball or actor key) and when it last touched, s.
+    pub(crate) last_striker: Option<(u64, f64)>,
+    /// Hit since it last was on its base motion.
+    pub(crate) reacting: bool,
+}
+
+impl Actor {
+    /// Its handle.
+    pub fn id(&self) -> ActorId {
+        self.id
+    }
+
+    /// Its state.
+    pub fn state(&self) -> ActorState {
+        self.state
+    }
+
+    /// Its pose at the end of the last step (root position, local rotations).
+    pub fn pose(&self) -> &Pose {
+        &self.pose
+    }
+
+    /// The 14 body frames at the end of the last step (world; origin at each body's parent
+    /// joint).
+    pub fn bodies(&self) -> &[BodyTransform; BODY_COUNT] {
+        &self.transforms
+    }
+
+    /// The latest decision (entry, mirror, fs, fm, D, votes, timings), if it was ever hit.
+    pub fn decision(&self) -> Option<&Decision> {
+        self.decision.as_ref()
+    }
+
+    /// The index of its base motion in the library.
+    pub fn base(&self) -> usize {
+        self.base
+    }
+
+    /// The motion it plays kinematically, if it does.
+    pub fn playing(&self) -> Option<MotionRef> {
+        match self.mode {
+            Mode::Kinematic { play, .. } => Some(play.motion),
+            Mode::Dynamic { .. } => None,
+        }
+    }
+
+    /// True while it throws the opponent's punch (its whole body strikes).
+    pub fn is_striker(&self) -> bool {
+        matches!(self.playing(), Some(MotionRef::Opponent(_)))
+    }
+
+    /// True while its bodies are simulated.
+    pub fn is_dynamic(&self) -> bool {
+        matches!(self.mode, Mode::Dynamic { .. })
+    }
+
+    /// Body velocities from the last two steps' frames (linear at each centre of mass).
+    pub(crate) fn finite_velocities(
+        &self,
+        character: &Character,
+        dt: f32,
+    ) -> [BodyVelocity; BODY_COUNT] {
+        std::array::from_fn(|i| {
+            let com = character.mass_properties[i].center_of_mass;
+            let (a, b) = (self.previous[i], self.transforms[i]);
+            let mut dq = b.rotation * a.rotation.inverse();
+            if dq.w < 0.0 {
+                dq = -dq;
+            }
+            BodyVelocity {
+                linear: (b.transform_point(com) - a.transform_point(com)) / dt,
+                angular: dq.to_scaled_axis() / dt,
+            }
+        })
+    }
+
+    /// Sets the output pose and its body frames (keeping the previous frames).
+    fn set_pose(&mut self, character: &Character, pose: Pose) {
+        self.previous = self.transforms;
+        self.pose = pose;
+        self.transforms = forward_kinematics(character, &pose);
+    }
+
+    /// A hit at stage time `now` on `body`: the actor simulates from its current bodies (and,
+    /// from kinematic motion, their velocities) with the pass-1 servos holding its pose.
+    pub(crate) fn hit(
+        &mut self,
+        reactor: &Reactor,
+        state: &mut WorldState,
+        ground: ColliderHandle,
+        now: f64,
+        dt: f32,
+        body: Body,
+        events: &mut Vec<Event>,
+    ) {
+        let c = &reactor.library.character;
+        if !self.is_dynamic() {
+            let velocities = self.finite_velocities(c, dt);
+            self.ragdoll
+                .make_dynamic(state, &self.transforms, &velocities);
+        }
+        let held = pose_from_transforms(&self.transforms);
+        reactor
+            .pass1_controller()
+            .drive(state, &self.ragdoll, &held, None);
+        let rehit = self.reacting;
+        self.reacting = true;
+        self.mode = Mode::Dynamic {
+            contact: now,
+            held,
+            plan: None,
+        };
+        self.state = ActorState::Ragdoll;
+        self.track.clear();
+        self.track.push(TrackFrame::record_ragdoll(
+            state,
+            &self.ragdoll,
+            ground,
+            c,
+            0.0,
+            0.0,
+        ));
+        events.push(Event {
+            actor: self.id,
+            time: now,
+            kind: EventKind::Contact { body, rehit },
+        });
+    }
+
+    /// Before a physics step from `now` to `now + dt`: kinematic motion advances and its
+    /// bodies' targets are set; simulated motion gets its servo targets.
+    pub(crate) fn before_step(
+        &mut self,
+        reactor: &Reactor,
+        state: &mut WorldState,
+        now: f64,
+        dt: f32,
+        events: &mut Vec<Event>,
+    ) {
+        let fps = reactor.fps();
+        let end = now + dt as f64;
+        let emit = |events: &mut Vec<Event>, kind| {
+            events.push(Event {
+                actor: self.id,
+                time: end,
+                kind,
+            })
+        };
+        if let Mode::Dynamic {
+            contact,
+            plan: Some(mut plan),
+            held,
+        } = self.mode
+        {
+            let f = ((end - contact) as f32) * fps;
+            let entry = &reactor.library.entries[plan.entry];
+            let window = reactor.config.window.window as f32;
+            if f >= plan.fs + window {
+                // The blend is over: the clip plays on kinematically.
+                let place = plan.place.unwrap_or(GroundTransform {
+                    turn: glam::Quat::IDENTITY,
+                    shift: Vec3::ZERO,
+                });
+                self.ragdoll.make_kinematic(state);
+                self.mode = Mode::Kinematic {
+                    play: Playback {
+                        motion: MotionRef::Entry(plan.entry),
+                        frame: plan.fm + (f - plan.fs),
+                        place,
+                    },
+                    transition: None,
+                };
+                self.state = ActorState::Clip;
+                emit(events, EventKind::ClipStarted);
+            } else {
+                if f >= plan.fs && plan.place.is_none() {
+                    let raw = entry.clip.sample_frame(plan.fm);
+                    plan.place = Some(GroundTransform::between(
+                        anchor(&self.pose),
+                        anchor(&raw),
+                    ));
+                    self.state = ActorState::Blend;
+                    self.mode = Mode::Dynamic {
+                        contact,
+                        held,
+                        plan: Some(plan),
+                    };
+                    emit(events, EventKind::BlendStarted);
+                }
+                let look = Lookahead {
+                    held: plan.held,
+                    clip: &entry.clip,
+                    decision: plan.decision,
+                    fs: plan.fs,
+                    fm: plan.fm,
+                    fps,
+                    ramp_frames: window,
+                    gains: reactor.config.lookahead_gains,
+                };
+                let target = look.target_at_frame(f);
+                let next = look.target_at_frame(f + dt * fps);
+                reactor.lookahead_controller().drive(
+                    state,
+                    &self.ragdoll,
+                    &target,
+                    Some((&next, dt)),
+                );
+                return;
+            }
+        }
+        let Mode::Kinematic {
+            mut play,
+            mut transition,
+        } = self.mode
+        else {
+            return;
+        };
+        let step = dt * fps;
+        play.frame += step;
+        if let Some(t) = &mut transition {
+            t.done += step;
+            if let Source::Play(p) = &mut t.from {
+                p.frame += step;
+            }
+            if t.done >= t.length {
+                transition = None;
+                match play.motion {
+                    MotionRef::Base(_) => {
+                        if self.reacting {
+                            if self.state == ActorState::Recovery
+                                && matches!(self.previous_motion(), Some(MotionRef::GetUp(_)))
+                            {
+                                emit(events, EventKind::GotUp);
+                            }
+                            emit(events, EventKind::BackToBase);
+                            self.reacting = false;
+                        }
+                        self.state = ActorState::Mocap;
+                    }
+                    MotionRef::GetUp(_) => {
+                        self.state = ActorState::GetUp;
+                        emit(events, EventKind::GetUpStarted);
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if transition.is_none() && play.frame >= reactor.exit_frame(play.motion) {
+            let exit = reactor.exit(play.motion, self.base);
+            let current = play.pose(reactor);
+            let raw = reactor.clip(exit.to).sample_frame(exit.fm);
+            let next = Playback {
+                motion: exit.to,
+                frame: exit.fm,
+                place: GroundTransform::between(anchor(&current), anchor(&raw)),
+            };
+            transition = Some(Transition {
+                from: Source::Play(play),
+                done: 0.0,
+                length: reactor.config.window.window as f32,
+            });
+            match play.motion {
+                MotionRef::Base(_) => {}
+                _ => {
+                    self.state = ActorState::Recovery;
+                    emit(
+                        events,
+                        EventKind::Recovering {
+                            getup: matches!(exit.to, MotionRef::GetUp(_)),
+                        },
+                    );
+                }
+            }
+            play = next;
+        }
+        let pose = match &transition {
+            None => play.pose(reactor),
+            Some(t) => {
+                let from = match t.from {
+                    Source::Play(p) => p.pose(reactor),
+                    Source::Hold(p) => p,
+                };
+                eased(&from, &play.pose(reactor), t.done / t.length)
+            }
+        };
+        self.mode = Mode::Kinematic { play, transition };
+        self.set_pose(&reactor.library.character, pose);
+        self.ragdoll.set_kinematic_targets(state, &self.transforms);
+    }
+
+    /// The motion a running transition blends from.
+    fn previous_motion(&self) -> Option<MotionRef> {
+        match self.mode {
+            Mode::Kinematic {
+                transition:
+                    Some(Transition {
+                        from: Source::Play(p),
+                        ..
+                    }),
+                ..
+            } => Some(p.motion),
+            _ => None,
+        }
+    }
+
+    /// After a physics step ending at `now`: a simulated actor reads its bodies back, records
+    /// its live track, and says whether its decision is due.
+    pub(crate) fn after_step(
+        &mut self,
+        reactor: &Reactor,
+        state: &WorldState,
+        ground: ColliderHandle,
+        now: f64,
+        dt: f32,
+    ) -> bool {
+        let Mode::Dynamic {
+            contact,
+            plan,
+            held: _,
+        } = self.mode
+        else {
+            return false;
+        };
+        let fps = reactor.fps();
+        let c = &reactor.library.character;
+        self.previous = self.transforms;
+        self.transforms = self.ragdoll.transforms(state);
+        let simulated = pose_from_transforms(&self.transforms);
+        let since = (now - contact) as f32;
+        self.pose = match plan {
+            Some(Plan {
+                entry,
+                fs,
+                fm,
+                place: Some(place),
+                ..
+            }) => {
+                let f = since * fps;
+                let clip = &reactor.library.entries[entry].clip;
+                let target = place.apply(&clip.sample_frame(fm + (f - fs)));
+                eased(
+                    &simulated,
+                    &target,
+                    (f - fs) / reactor.config.window.window as f32,
+                )
+            }
+            _ => simulated,
+        };
+        if plan.is_some() {
+            return false;
+        }
+        let next = self.track.len() as f32 / fps;
+        if since + 0.5 * dt >= next {
+            self.track.push(TrackFrame::record_ragdoll(
+                state,
+                &self.ragdoll,
+                ground,
+                c,
+                next,
+                0.0,
+            ));
+        }
+        since + 0.5 * dt >= reactor.config.decision_s
+    }
+
+    /// Applies a decision made now (`now`, stage time): the lookahead steers toward it.
+    pub(crate) fn apply_decision(
+        &mut self,
+        reactor: &Reactor,
+        decision: Decision,
+        now: f64,
+        events: &mut Vec<Event>,
+    ) {
+        let Mode::Dynamic { contact, held, .. } = self.mode else {
+            return;
+        };
+        let mut votes = [(usize::MAX, 0.0); 3];
+        for (slot, v) in votes.iter_mut().zip(&decision.votes) {
+            *slot = *v;
+        }
+        events.push(Event {
+            actor: self.id,
+            time: now,
+            kind: EventKind::Decided {
+                entry: decision.entry,
+                mirrored: decision.mirrored,
+                fs: decision.fs,
+                fm: decision.fm,
+                error: decision.error,
+                votes,
+                spike_ms: decision.timings.total as f32,
+            },
+        });
+        self.mode = Mode::Dynamic {
+            contact,
+            held,
+            plan: Some(Plan {
+                entry: decision.entry,
+                fs: decision.fs,
+                fm: decision.fm,
+                decision: (now - contact) as f32 * reactor.fps(),
+                held: self.pose,
+                place: None,
+            }),
+        };
+        self.state = ActorState::Lookahead;
+        self.decision = Some(decision);
+    }
+
+    /// A failed decision: the actor stops simulating and blends from where it is into the
+    /// get-up (lying) or its base motion.
+    pub(crate) fn abandon(
+        &mut self,
+        reactor: &Reactor,
+        state: &mut WorldState,
+        now: f64,
+        events: &mut Vec<Event>,
+    ) {
+        let lying = reactor.is_lying(&self.pose);
+        let to = match (lying, reactor.library.getup_motions.is_empty()) {
+            (true, false) => MotionRef::GetUp(0),
+            _ => MotionRef::Base(self.base),
+        };
+        let raw = reactor.clip(to).sample_frame(0.0);
+        self.ragdoll.make_kinematic(state);
+        self.mode = Mode::Kinematic {
+            play: Playback {
+                motion: to,
+                frame: 0.0,
+                place: GroundTransform::between(anchor(&self.pose), anchor(&raw)),
+            },
+            transition: Some(Transition {
+                from: Source::Hold(self.pose),
+                done: 0.0,
+                length: reactor.config.window.window as f32,
+            }),
+        };
+        self.state = ActorState::Recovery;
+        events.push(Event {
+            actor: self.id,
+            time: now,
+            kind: EventKind::DecisionFailed,
+        });
+    }
+}

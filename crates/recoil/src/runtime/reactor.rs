@@ -1,0 +1,556 @@
+//! The reactor: what every actor of every stage shares, built once and never changed — the
+//! library, the selector, the settings, the precomputed body data of every motion, the exits
+//! of every clip (where each reaction, get-up and punch hands over to a base motion), and the
+//! decision itself (features, classification, the look-ahead simulation, the alignment).
+
+use crate::character::BODY_COUNT;
+use crate::library::{BaseKind, Library};
+use crate::motion::{BodyTransform, BodyVelocity, Clip, Pose};
+use crate::physics::controller::{Controller, ControllerConfig};
+use crate::physics::ragdoll::{PhysicsConfig, World};
+use crate::physics::track::{Track, TrackFrame};
+use crate::response::align::{
+    Alignment, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
+};
+use crate::response::classify::{ClassifierSelector, default_model, svm::SvmModel};
+use crate::response::features::FeatureLayout;
+use crate::response::pipeline::Selector;
+use crate::runtime::RuntimeError;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Settings of the runtime. Every field is a named, documented default below.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ReactorConfig {
+    /// The stage's physics (rate, solver, friction).
+    pub physics: PhysicsConfig,
+    /// PD gains from contact to the decision, and in the look-ahead simulation (pass 1).
+    pub pass1_gains: ControllerConfig,
+    /// Gains of the lookahead controller that steers toward the chosen clip.
+    pub lookahead_gains: ControllerConfig,
+    /// The window error's weights.
+    pub window: WindowConfig,
+    /// The optimised search's knobs.
+    pub search: SearchConfig,
+    /// The impact's feature vector handed to the selector.
+    pub features: FeatureLayout,
+    /// The decision instant after contact, s: features are recorded live until then.
+    pub decision_s: f32,
+    /// fs is searched from this long after contact, s (at least the decision instant: the
+    /// clip cannot be joined before the choice is made).
+    pub min_reaction_s: f32,
+    /// ... to this long after contact, s.
+    pub search_span_s: f32,
+    /// Also run the exhaustive search at each decision (for the regret; slow).
+    pub with_exhaustive: bool,
+    /// A clip that ends with the pelvis lower than this is lying down: a get-up follows, m.
+    pub lying_pelvis_height: f32,
+    /// A get-up clip is joined within this long of its start, s (it must begin lying).
+    pub getup_join_s: f32,
+    /// Most physics steps one `step(dt)` call takes (a stall cannot spiral).
+    pub max_substeps: u32,
+    /// A ball is removed this long after its throw, s (one that never arrives included).
+    pub ball_lifetime_s: f32,
+    /// Most actors a stage holds.
+    pub max_actors: usize,
+    /// Most balls in flight on a stage.
+    pub max_balls: usize,
+    /// Contact impulse in one physics step above which a touch counts as a hit, N·s.
+    pub hit_impulse_ns: f32,
+    /// The same striker (ball or actor) touching the same actor again within this long is the
+    /// same hit, s.
+    pub rehit_cooldown_s: f32,
+    /// A ball slower than this cannot hit a character still playing motion, m/s.
+    pub min_hit_speed: f32,
+}
+
+/// Default decision instant, s (the paper records features 0–0.2 s after contact).
+pub const DEFAULT_DECISION_S: f32 = 0.2;
+/// Default earliest fs, s.
+pub const DEFAULT_MIN_REACTION_S: f32 = 0.2;
+/// Default latest fs, s.
+pub const DEFAULT_SEARCH_SPAN_S: f32 = 0.8;
+/// Default lying threshold: standing, the pelvis is ≈ 1 m up; kneeling ≈ 0.6 m.
+pub const DEFAULT_LYING_PELVIS_HEIGHT: f32 = 0.45;
+/// Default get-up join span, s.
+pub const DEFAULT_GETUP_JOIN_S: f32 = 0.5;
+/// Default substep cap per `step` (8 steps at 240 Hz: 33 ms of simulated time).
+pub const DEFAULT_MAX_SUBSTEPS: u32 = 8;
+/// Default ball lifetime, s.
+pub const DEFAULT_BALL_LIFETIME_S: f32 = 6.0;
+/// Default actor cap (memory: ≈ 30 KiB of physics per actor).
+pub const DEFAULT_MAX_ACTORS: usize = 2000;
+/// Default ball cap.
+pub const DEFAULT_MAX_BALLS: usize = 1000;
+/// Default hit impulse, N·s (a 5 kg ball at 1 m/s; walking contact between two kinematic
+/// characters is a hit whatever its impulse).
+pub const DEFAULT_HIT_IMPULSE_NS: f32 = 5.0;
+/// Default re-hit cooldown, s.
+pub const DEFAULT_REHIT_COOLDOWN_S: f32 = 0.4;
+/// Default slowest hitting ball, m/s.
+pub const DEFAULT_MIN_HIT_SPEED: f32 = 1.0;
+
+impl Default for ReactorConfig {
+    fn default() -> Self {
+        ReactorConfig {
+            physics: PhysicsConfig::default(),
+            pass1_gains: ControllerConfig::ragdoll_like(),
+            lookahead_gains: ControllerConfig::tracking(),
+            window: WindowConfig::default(),
+            search: SearchConfig::default(),
+            features: FeatureLayout::default(),
+            decision_s: DEFAULT_DECISION_S,
+            min_reaction_s: DEFAULT_MIN_REACTION_S,
+            search_span_s: DEFAULT_SEARCH_SPAN_S,
+            with_exhaustive: false,
+            lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,
+            getup_join_s: DEFAULT_GETUP_JOIN_S,
+            max_substeps: DEFAULT_MAX_SUBSTEPS,
+            ball_lifetime_s: DEFAULT_BALL_LIFETIME_S,
+            max_actors: DEFAULT_MAX_ACTORS,
+            max_balls: DEFAULT_MAX_BALLS,
+            hit_impulse_ns: DEFAULT_HIT_IMPULSE_NS,
+            rehit_cooldown_s: DEFAULT_REHIT_COOLDOWN_S,
+            min_hit_speed: DEFAULT_MIN_HIT_SPEED,
+        }
+    }
+}
+
+/// A motion of the library, by kind and index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(tag = "kind", content = "index", rename_all = "snake_case")]
+pub enum MotionRef {
+    /// `library.base_motions[i]`.
+    Base(usize),
+    /// `library.entries[i]` (a reaction).
+    Entry(usize),
+    /// `library.getup_motions[i]`.
+    GetUp(usize),
+    /// `library.opponent_motions[i]`.
+    Opponent(usize),
+}
+
+/// Where a clip hands over once it ends: the window-error alignment of its last window
+/// against the base loop, or (lying) against the openings of the get-up clips.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Exit {
+    /// The motion joined: a base motion or a get-up.
+    pub to: MotionRef,
+    /// Its frame at the start of the hand-over.
+    pub fm: f32,
+    /// The window error there.
+    pub error: f32,
+}
+
+/// The choice made for one hit (the per-hit spike).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Decision {
+    /// Index into the library's entries.
+    pub entry: usize,
+    pub mirrored: bool,
+    /// Simulation frames after contact (clip rate) and clip frame of the alignment.
+    pub fs: f32,
+    pub fm: f32,
+    /// Window error there.
+    pub error: f32,
+    /// The selector's (entry, votes), most first.
+    pub votes: Vec<(usize, f32)>,
+    /// The exhaustive optimum over every entry ([`ReactorConfig::with_exhaustive`]).
+    pub exhaustive: Option<Alignment>,
+    /// Milliseconds per stage of the decision.
+    pub timings: DecisionTimings,
+}
+
+/// Milliseconds per stage of one decision.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct DecisionTimings {
+    pub features: f64,
+    pub classify: f64,
+    /// The look-ahead simulation on the snapshot of the actor's bodies.
+    pub physics: f64,
+    pub align: f64,
+    /// All of it, without the diagnostic exhaustive search: the per-hit spike.
+    pub total: f64,
+    /// The diagnostic exhaustive search (0 without it).
+    pub exhaustive: f64,
+}
+
+/// What the decision saw: the whole pass-1 track (live frames to the decision, look-ahead
+/// frames after) and its body data, for offline use (labelling, pictures).
+#[derive(Clone, Debug)]
+pub struct DecisionTrack {
+    pub track: Track,
+    pub features: Vec<f32>,
+    pub body_data: MotionFeatures,
+}
+
+/// The shared, immutable part of the runtime (see the module docs).
+pub struct Reactor {
+    pub library: Library,
+    pub config: ReactorConfig,
+    selector: Box<dyn Selector + Send>,
+    entries: Vec<MotionFeatures>,
+    pass1: Controller,
+    lookahead: Controller,
+    /// Per base motion: the frame its loop jumps back to from its last window.
+    loops: Vec<Exit>,
+    /// Per entry, per base motion.
+    entry_exits: Vec<Vec<Exit>>,
+    /// Per get-up, per base motion.
+    getup_exits: Vec<Vec<Exit>>,
+    /// Per opponent motion, per base motion.
+    opponent_exits: Vec<Vec<Exit>>,
+}
+
+/// The shipped SVM as an owned selector (top-1).
+pub struct DefaultSelector {
+    model: SvmModel,
+    top_k: usize,
+}
+
+impl DefaultSelector {
+    /// The shipped model ([`default_model`]) aligning its `top_k` best entries.
+    pub fn new(top_k: usize) -> Result<DefaultSelector, RuntimeError> {
+        Ok(DefaultSelector {
+            model: default_model()?,
+            top_k,
+        })
+    }
+
+    /// A loaded model aligning its `top_k` best entries.
+    pub fn with_model(model: SvmModel, top_k: usize) -> DefaultSelector {
+        DefaultSelector { model, top_k }
+    }
+}
+
+impl Selector for DefaultSelector {
+    fn select(&self, features: &[f32], entries: usize) -> crate::response::Selection {
+        ClassifierSelector {
+            classifier: &self.model,
+            top_k: self.top_k,
+        }
+        .select(features, entries)
+    }
+}
+
+/// Frames per second of every clip of the library (the track's rate).
+fn library_fps(library: &Library) -> f32 {
+    library.entries.first().map_or(30.0, |e| e.clip.fps())
+}
+
+impl Reactor {
+    /// The reactor on `library` with the shipped SVM (top-1) and default settings.
+    pub fn with_default_model(library: Library) -> Result<Reactor, RuntimeError> {
+        Reactor::new(
+            library,
+            Box::new(DefaultSelector::new(1)?),
+            ReactorConfig::default(),
+        )
+    }
+
+    /// Precomputes the body data of every motion and the exits of every clip.
+    pub fn new(
+        library: Library,
+        selector: Box<dyn Selector + Send>,
+        config: ReactorConfig,
+    ) -> Result<Reactor, RuntimeError> {
+        let c = &library.character;
+        let data = |clip: &Clip| MotionFeatures::new(&clip.name, c, clip.poses(), clip.fps());
+        let entries = library
+            .entries
+            .iter()
+            .map(|e| data(&e.clip))
+            .collect::<Result<Vec<_>, _>>()?;
+        let bases = library
+            .base_motions
+            .iter()
+            .map(|m| data(&m.clip))
+            .collect::<Result<Vec<_>, _>>()?;
+        let getups = library
+            .getup_motions
+            .iter()
+            .map(|m| data(&m.clip))
+            .collect::<Result<Vec<_>, _>>()?;
+        let opponents = library
+            .opponent_motions
+            .iter()
+            .map(|m| data(&m.clip))
+            .collect::<Result<Vec<_>, _>>()?;
+        if bases.is_empty() {
+            return Err(RuntimeError::NoBaseMotion(BaseKind::Walk));
+        }
+        let w = config.window.window;
+        let fps = library_fps(&library);
+        let tail = |m: &MotionFeatures| m.frames().saturating_sub(w) as f32;
+        // The best fm of `to` in [0, last] for the window at `fs` of `from`.
+        let best = |from: &MotionFeatures, fs: f32, to: &MotionFeatures, r: MotionRef, last| {
+            let last = usize::min(last, to.frames().saturating_sub(w));
+            (0..=last)
+                .map(|fm| Exit {
+                    to: r,
+                    fm: fm as f32,
+                    error: window_error(from, to, fs, fm as f32, &config.window),
+                })
+                .min_by(|a, b| a.error.total_cmp(&b.error))
+                .expect("a non-empty span")
+        };
+        let to_base = |from: &MotionFeatures| -> Vec<Exit> {
+            bases
+                .iter()
+                .enumerate()
+                .map(|(b, base)| best(from, tail(from), base, MotionRef::Base(b), usize::MAX))
+                .collect()
+        };
+        let getup_last = (config.getup_join_s * fps).round() as usize;
+        let entry_exits = library
+            .entries
+            .iter()
+            .zip(&entries)
+            .map(|(e, m)| {
+                let last = e.clip.poses().last().expect("clips hold frames");
+                let lying = last.root_position.y < config.lying_pelvis_height;
+                if lying && !getups.is_empty() {
+                    let getup = getups
+                        .iter()
+                        .enumerate()
+                        .map(|(g, to)| best(m, tail(m), to, MotionRef::GetUp(g), getup_last))
+                        .min_by(|a, b| a.error.total_cmp(&b.error))
+                        .expect("get-ups exist");
+                    vec![getup; bases.len()]
+                } else {
+                    to_base(m)
+                }
+            })
+            .collect();
+        let loops = bases
+            .iter()
+            .enumerate()
+            .map(|(b, m)| best(m, tail(m), m, MotionRef::Base(b), m.frames() / 2))
+            .collect();
+        Ok(Reactor {
+            pass1: Controller::new(c, &config.pass1_gains),
+            lookahead: Controller::new(c, &config.lookahead_gains),
+            getup_exits: getups.iter().map(&to_base).collect(),
+            opponent_exits: opponents.iter().map(&to_base).collect(),
+            entry_exits,
+            loops,
+            entries,
+            selector,
+            library,
+            config,
+        })
+    }
+
+    /// Frames per second of the library's clips and of every decision track.
+    pub fn fps(&self) -> f32 {
+        library_fps(&self.library)
+    }
+
+    /// The clip of a motion.
+    pub fn clip(&self, m: MotionRef) -> &Clip {
+        let l = &self.library;
+        match m {
+            MotionRef::Base(i) => &l.base_motions[i].clip,
+            MotionRef::Entry(i) => &l.entries[i].clip,
+            MotionRef::GetUp(i) => &l.getup_motions[i].clip,
+            MotionRef::Opponent(i) => &l.opponent_motions[i].clip,
+        }
+    }
+
+    /// The index of the first base motion of `kind`.
+    pub fn base_index(&self, kind: BaseKind) -> Result<usize, RuntimeError> {
+        self.library
+            .base_motions
+            .iter()
+            .position(|m| m.kind == Some(kind))
+            .ok_or(RuntimeError::NoBaseMotion(kind))
+    }
+
+    /// Where `m` hands over when it ends, for an actor whose base motion is `base` (`None`:
+    /// a base motion loops, see [`Reactor::loop_point`]).
+    pub fn exit(&self, m: MotionRef, base: usize) -> Exit {
+        match m {
+            MotionRef::Base(b) => self.loops[b],
+            MotionRef::Entry(i) => self.entry_exits[i][base],
+            MotionRef::GetUp(i) => self.getup_exits[i][base],
+            MotionRef::Opponent(i) => self.opponent_exits[i][base],
+        }
+    }
+
+    /// The frame at which a motion's hand-over starts (its last window).
+    pub fn exit_frame(&self, m: MotionRef) -> f32 {
+        let n = self.clip(m).frame_count();
+        n.saturating_sub(self.config.window.window) as f32
+    }
+
+    /// The pass-1 ("ragdoll-like") servos.
+    pub fn pass1_controller(&self) -> &Controller {
+        &self.pass1
+    }
+
+    /// The lookahead servos.
+    pub fn lookahead_controller(&self) -> &Controller {
+        &self.lookahead
+    }
+
+    /// The simulation frames after contact searched for fs.
+    fn fs_span(&self) -> std::ops::RangeInclusive<usize> {
+        let frames = |s: f32| (s * self.fps()).round() as usize;
+        let first = self.config.min_reaction_s.max(self.config.decision_s);
+        frames(first)..=frames(self.config.search_span_s.max(first))
+    }
+
+    /// How long after contact the decision track runs, s: the fs span and a window after it.
+    pub fn track_s(&self) -> f32 {
+        self.config.search_span_s.max(self.config.decision_s)
+            + (self.config.window.window + 1) as f32 / self.fps()
+    }
+
+    /// The decision for one hit (the paper's "rewind"): the live frames since contact give the
+    /// features; a private world holding only this actor's bodies (positions and velocities
+    /// now) and the ground simulates ahead with the pass-1 servos holding `held`, far enough to
+    /// search the fs span; the selector's candidates are aligned on the whole track.
+    pub fn decide(
+        &self,
+        live: &[TrackFrame],
+        transforms: &[BodyTransform; BODY_COUNT],
+        velocities: &[BodyVelocity; BODY_COUNT],
+        held: &Pose,
+    ) -> Result<(Decision, DecisionTrack), RuntimeError> {
+        let start = Instant::now();
+        let mut timings = DecisionTimings::default();
+        let fps = self.fps();
+        let mut track = Track {
+            fps,
+            frames: Vec::with_capacity((self.track_s() * fps) as usize + 2),
+            snapshots: Vec::new(),
+        };
+        track.frames.extend_from_slice(live);
+        let t = Instant::now();
+        let features = self.config.features.extract(&track)?;
+        timings.features = ms(t);
+        let t = Instant::now();
+        let selection = self.selector.select(&features, self.library.entries.len());
+        timings.classify = ms(t);
+
+        let t = Instant::now();
+        self.simulate_ahead(&mut track, transforms, velocities, held);
+        timings.physics = ms(t);
+
+        let t = Instant::now();
+        let poses: Vec<Pose> = track.frames.iter().map(|f| f.pose).collect();
+        let body_data = MotionFeatures::new("simulation", &self.library.character, &poses, fps)?;
+        let mut best: Option<Alignment> = None;
+        for &k in &selection.candidates {
+            let clip = self.entries.get(k).ok_or(RuntimeError::BadCandidate(k))?;
+            let a = optimised(
+                &body_data,
+                clip,
+                k,
+                self.fs_span(),
+                &self.config.window,
+                &self.config.search,
+            )?;
+            if best.is_none_or(|b| a.error < b.error) {
+                best = Some(a);
+            }
+        }
+        let best = best.ok_or(RuntimeError::NoCandidates)?;
+        timings.align = ms(t);
+        timings.total = ms(start);
+        let t = Instant::now();
+        let exhaustive = if self.config.with_exhaustive {
+            self.exhaustive(&body_data)?
+                .into_iter()
+                .min_by(|a, b| a.error.total_cmp(&b.error))
+        } else {
+            None
+        };
+        timings.exhaustive = ms(t);
+        let entry = &self.library.entries[best.clip];
+        Ok((
+            Decision {
+                entry: best.clip,
+                mirrored: entry.mirrored,
+                fs: best.fs,
+                fm: best.fm,
+                error: best.error,
+                votes: selection.votes,
+                exhaustive,
+                timings,
+            },
+            DecisionTrack {
+                track,
+                features,
+                body_data,
+            },
+        ))
+    }
+
+    /// The exhaustive best alignment of every entry on a decision track, in entry order.
+    pub fn exhaustive(&self, body_data: &MotionFeatures) -> Result<Vec<Alignment>, RuntimeError> {
+        Ok(exhaustive(
+            body_data,
+            &self.entries,
+            self.fs_span(),
+            &self.config.window,
+        )?)
+    }
+
+    /// The optimised alignment of every entry on a decision track, in entry order.
+    pub fn optimise_all(&self, body_data: &MotionFeatures) -> Result<Vec<Alignment>, RuntimeError> {
+        (0..self.entries.len())
+            .map(|k| {
+                Ok(optimised(
+                    body_data,
+                    &self.entries[k],
+                    k,
+                    self.fs_span(),
+                    &self.config.window,
+                    &self.config.search,
+                )?)
+            })
+            .collect()
+    }
+
+    /// Appends look-ahead frames to `track` (which holds the live frames from contact) until
+    /// it covers [`Reactor::track_s`].
+    fn simulate_ahead(
+        &self,
+        track: &mut Track,
+        transforms: &[BodyTransform; BODY_COUNT],
+        velocities: &[BodyVelocity; BODY_COUNT],
+        held: &Pose,
+    ) {
+        let c = &self.library.character;
+        let pose = crate::physics::ragdoll::pose_from_transforms(transforms);
+        let mut world = World::new(c, &pose, self.config.physics.clone());
+        world
+            .ragdoll
+            .make_dynamic(&mut world.state, transforms, velocities);
+        self.pass1.set_targets(&mut world, held, None);
+        let dt = world.dt();
+        let fps = track.fps;
+        let t0 = track.frames.last().map_or(0.0, |f| f.time);
+        let end = self.track_s();
+        let mut since = t0;
+        while since + 0.5 * dt < end {
+            world.step();
+            since += dt;
+            let next = track.frames.len() as f32 / fps;
+            if since + 0.5 * dt >= next {
+                track.frames.push(TrackFrame::record(&world, c, next, 0.0));
+            }
+        }
+    }
+
+    /// True when `pose` lies on the ground (its pelvis lower than
+    /// [`ReactorConfig::lying_pelvis_height`]).
+    pub fn is_lying(&self, pose: &Pose) -> bool {
+        pose.root_position.y < self.config.lying_pelvis_height
+    }
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1000.0
+}

@@ -1,0 +1,754 @@
+//! The stage: one physics world holding many actors, the ground and thrown balls, stepped by
+//! the game once per frame.
+
+use crate::character::{BODY_COUNT, Body};
+use crate::hash::Fnv1a;
+use crate::library::BaseKind;
+use crate::motion::{HeadingFrame, Pose, forward_kinematics};
+use crate::physics::impact::{
+    BALL_MASS_RANGE, BALL_RADIUS_RANGE, Ball, BallHandle, ball_cast, check_range, ragdoll_query,
+    spawn_ball,
+};
+use crate::physics::opponent::{Opponent, PunchPlacement, punch_placement};
+use crate::physics::ragdoll::{
+    Owner, WorldState, empty_state, insert_ground, insert_ragdoll, step_state,
+};
+use crate::response::align::GroundTransform;
+use crate::runtime::RuntimeError;
+use crate::runtime::actor::{Actor, ActorId, ActorState, Event, EventKind, Mode, Playback, anchor};
+use crate::runtime::reactor::{MotionRef, Reactor};
+use glam::Vec3;
+use rapier3d::prelude::{ColliderHandle, IntegrationParameters, PhysicsPipeline};
+use serde::Serialize;
+use std::ops::RangeInclusive;
+use std::sync::Arc;
+
+/// Where a new actor stands and what it plays.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ActorSpec {
+    /// Its base motion (the library's first of that kind).
+    pub base: BaseKind,
+    /// Its root on the ground plane (y ignored), m.
+    pub position: Vec3,
+    /// The way it faces: yaw about +Y, rad (0: +Z).
+    pub heading: f32,
+    /// Seconds into its base motion.
+    pub phase: f32,
+}
+
+impl Default for ActorSpec {
+    /// Walking at the origin facing +Z from the start of the walk.
+    fn default() -> Self {
+        ActorSpec {
+            base: BaseKind::Walk,
+            position: Vec3::ZERO,
+            heading: 0.0,
+            phase: 0.0,
+        }
+    }
+}
+
+/// A ball thrown into the stage (world frame).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Throw {
+    /// m.
+    pub position: Vec3,
+    /// m/s.
+    pub velocity: Vec3,
+    /// kg.
+    pub mass: f32,
+    /// m.
+    pub radius: f32,
+}
+
+/// A thrown ball's handle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub struct BallId(pub u32);
+
+/// A ball in flight (or at rest) on the stage.
+#[derive(Clone, Copy, Debug)]
+struct BallState {
+    id: BallId,
+    handle: BallHandle,
+    /// Stage time of the throw, s.
+    thrown: f64,
+}
+
+/// What one `step` call did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StepReport {
+    /// Physics steps taken.
+    pub substeps: u32,
+    /// Simulated time dropped by the substep cap (a stall), s.
+    pub dropped_s: f64,
+}
+
+/// Counts since the stage was made.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageStats {
+    pub steps: u64,
+    pub hits: u64,
+    /// Hits on actors already reacting.
+    pub rehits: u64,
+    pub decisions: u64,
+    pub decision_failures: u64,
+    pub got_up: u64,
+    pub returned_to_base: u64,
+    pub balls_thrown: u64,
+    pub balls_removed: u64,
+    /// Simulated time dropped by the substep cap, s.
+    pub dropped_s: f64,
+}
+
+/// Largest |coordinate| of anything placed on a stage, m.
+pub const MAX_COORDINATE: f32 = 10_000.0;
+/// Valid `dt` of one `step` call, s.
+pub const STEP_DT_RANGE: RangeInclusive<f32> = 1e-6..=10.0;
+/// Valid speed of a thrown ball, m/s.
+pub const THROW_SPEED_RANGE: RangeInclusive<f32> = 0.0..=200.0;
+/// Valid magnitude of a push, N·s (a 5 kg ball at 200 m/s is 1000).
+pub const PUSH_IMPULSE_RANGE: RangeInclusive<f32> = 0.0..=5_000.0;
+/// Look-ahead of the balls' contact cast, physics steps: switching one step early is harmless,
+/// switching late lets the ball bounce off the infinitely heavy kinematic body.
+pub const BALL_CAST_STEPS: f32 = 2.0;
+/// A ball below this height has fallen out of the world, m.
+pub const BALL_FLOOR_Y: f32 = -5.0;
+
+const BALL_KEY: u64 = 1 << 32;
+
+/// The stage (see the module docs of [`crate::runtime`]).
+pub struct Stage {
+    reactor: Arc<Reactor>,
+    state: WorldState,
+    ground: ColliderHandle,
+    params: IntegrationParameters,
+    pipeline: PhysicsPipeline,
+    /// In id order.
+    actors: Vec<Actor>,
+    balls: Vec<BallState>,
+    next_actor: u32,
+    next_ball: u32,
+    time: f64,
+    accumulator: f64,
+    events: Vec<Event>,
+    due: Vec<usize>,
+    hits: Vec<(usize, Body, u64)>,
+    stats: StageStats,
+    last_error: Option<RuntimeError>,
+}
+
+fn check_point(field: &'static str, p: Vec3) -> Result<(), RuntimeError> {
+    let range = -MAX_COORDINATE..=MAX_COORDINATE;
+    check_range(field, p.x, &range)?;
+    check_range(field, p.y, &range)?;
+    Ok(check_range(field, p.z, &range)?)
+}
+
+fn check_vector(field: &'static str, v: Vec3, range: &RangeInclusive<f32>) -> Result<(), RuntimeError> {
+    check_point(field, v)?;
+    Ok(check_range(field, v.length(), range)?)
+}
+
+/// Ready capacity of the per-step scratch lists (events, due decisions, hits).
+const SCRATCH_CAPACITY: usize = 256;
+
+impl Stage {
+    /// An empty stage (the ground only) on `reactor`.
+    pub fn new(reactor: Arc<Reactor>) -> Stage {
+        let mut state = empty_state();
+        let ground = insert_ground(&mut state, &reactor.config.physics);
+        Stage {
+            params: reactor.config.physics.integration_parameters(),
+            reactor,
+            state,
+            ground,
+            pipeline: PhysicsPipeline::new(),
+            actors: Vec::new(),
+            balls: Vec::new(),
+            next_actor: 0,
+            next_ball: 0,
+            time: 0.0,
+            accumulator: 0.0,
+            events: Vec::with_capacity(SCRATCH_CAPACITY),
+            due: Vec::with_capacity(SCRATCH_CAPACITY),
+            hits: Vec::with_capacity(SCRATCH_CAPACITY),
+            stats: StageStats::default(),
+            last_error: None,
+        }
+    }
+
+    /// The reactor.
+    pub fn reactor(&self) -> &Arc<Reactor> {
+        &self.reactor
+    }
+
+    /// Seconds simulated.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Seconds per physics step.
+    pub fn physics_dt(&self) -> f32 {
+        self.params.dt
+    }
+
+    /// Every actor, in id order.
+    pub fn actors(&self) -> &[Actor] {
+        &self.actors
+    }
+
+    /// One actor.
+    pub fn actor(&self, id: ActorId) -> Result<&Actor, RuntimeError> {
+        Ok(&self.actors[self.index(id)?])
+    }
+
+    fn index(&self, id: ActorId) -> Result<usize, RuntimeError> {
+        self.actors
+            .binary_search_by_key(&id, |a| a.id)
+            .map_err(|_| RuntimeError::UnknownActor(id.0))
+    }
+
+    /// Events of the last `step` call, in order.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Counts since the stage was made.
+    pub fn stats(&self) -> &StageStats {
+        &self.stats
+    }
+
+    /// The error of the last failed decision (the actor recovered without a reaction).
+    pub fn last_error(&self) -> Option<&RuntimeError> {
+        self.last_error.as_ref()
+    }
+
+    /// Every ball: its handle, centre (m) and radius (m).
+    pub fn balls(&self) -> impl Iterator<Item = (BallId, Vec3, f32)> + '_ {
+        self.balls.iter().map(|b| {
+            (
+                b.id,
+                self.state.bodies[b.handle.body].translation(),
+                b.handle.radius,
+            )
+        })
+    }
+
+    fn check_capacity(&self) -> Result<(), RuntimeError> {
+        let max = self.reactor.config.max_actors;
+        if self.actors.len() >= max {
+            return Err(RuntimeError::TooManyActors(max));
+        }
+        Ok(())
+    }
+
+    /// Adds an actor playing its base motion kinematically.
+    pub fn add_actor(&mut self, spec: &ActorSpec) -> Result<ActorId, RuntimeError> {
+        self.check_capacity()?;
+        check_point("actor position", spec.position)?;
+        check_range("actor heading", spec.heading, &(-1e3..=1e3))?;
+        let base = self.reactor.base_index(spec.base)?;
+        let clip = self.reactor.clip(MotionRef::Base(base));
+        check_range("actor phase", spec.phase, &(0.0..=clip.duration()))?;
+        let frame = spec.phase * clip.fps();
+        let raw = clip.sample_frame(frame);
+        let mut at = spec.position;
+        at.y = 0.0;
+        let play = Playback {
+            motion: MotionRef::Base(base),
+            frame,
+            place: GroundTransform::between((at, spec.heading), anchor(&raw)),
+        };
+        Ok(self.insert(base, play))
+    }
+
+    /// Adds an opponent that throws the library's punch at `target` (placed from the target's
+    /// motion so that the fist arrives at `opponent.target` at full extension); once the punch
+    /// ends it idles. Its whole body strikes.
+    pub fn add_opponent(
+        &mut self,
+        target: ActorId,
+        opponent: &Opponent,
+    ) -> Result<ActorId, RuntimeError> {
+        self.check_capacity()?;
+        opponent.validate()?;
+        if self.reactor.library.opponent_motions.is_empty() {
+            return Err(RuntimeError::NoOpponentMotion);
+        }
+        let i = self.index(target)?;
+        let r = &self.reactor;
+        let c = &r.library.character;
+        let clip = r.clip(MotionRef::Opponent(0));
+        let body = opponent.target.index();
+        let predicted = |t: f32| self.predict(i, t);
+        let PunchPlacement { turn, shift, .. } = punch_placement(
+            c,
+            clip,
+            opponent,
+            |t| forward_kinematics(c, &predicted(t))[body]
+                .transform_point(c.mass_properties[body].center_of_mass),
+            |t| anchor(&predicted(t)).1,
+        );
+        let base = r
+            .base_index(BaseKind::Idle)
+            .unwrap_or(self.actors[i].base);
+        let play = Playback {
+            motion: MotionRef::Opponent(0),
+            frame: 0.0,
+            place: GroundTransform { turn, shift },
+        };
+        Ok(self.insert(base, play))
+    }
+
+    /// Where actor `i` will be `t` seconds from now if nothing hits it (its current playback
+    /// run on; a simulated actor stays where it is).
+    fn predict(&self, i: usize, t: f32) -> Pose {
+        let a = &self.actors[i];
+        match a.mode {
+            Mode::Kinematic { play, .. } => {
+                let mut p = play;
+                p.frame += t * self.reactor.fps();
+                p.pose(&self.reactor)
+            }
+            Mode::Dynamic { .. } => a.pose,
+        }
+    }
+
+    fn insert(&mut self, base: usize, play: Playback) -> ActorId {
+        let id = ActorId(self.next_actor);
+        self.next_actor += 1;
+        let r = &self.reactor;
+        let pose = play.pose(r);
+        let ragdoll = insert_ragdoll(
+            &mut self.state,
+            &r.library.character,
+            &pose,
+            &r.config.physics,
+            id.0,
+        );
+        let transforms = forward_kinematics(&r.library.character, &pose);
+        let frames = (r.track_s() * r.fps()) as usize + 2;
+        self.actors.push(Actor {
+            id,
+            base,
+            ragdoll,
+            state: ActorState::Mocap,
+            mode: Mode::Kinematic {
+                play,
+                transition: None,
+            },
+            pose,
+            transforms,
+            previous: transforms,
+            track: Vec::with_capacity(frames),
+            decision: None,
+            last_striker: None,
+            reacting: false,
+        });
+        id
+    }
+
+    /// Removes an actor (in any state; its bodies leave the world).
+    pub fn remove_actor(&mut self, id: ActorId) -> Result<(), RuntimeError> {
+        let i = self.index(id)?;
+        let actor = self.actors.remove(i);
+        actor.ragdoll.remove(&mut self.state);
+        Ok(())
+    }
+
+    /// Throws a ball: a real body of the world from now on, removed after
+    /// [`crate::runtime::ReactorConfig::ball_lifetime_s`].
+    pub fn throw(&mut self, throw: &Throw) -> Result<BallId, RuntimeError> {
+        check_point("ball position", throw.position)?;
+        check_vector("ball velocity", throw.velocity, &THROW_SPEED_RANGE)?;
+        check_range("ball mass", throw.mass, &BALL_MASS_RANGE)?;
+        check_range("ball radius", throw.radius, &BALL_RADIUS_RANGE)?;
+        let max = self.reactor.config.max_balls;
+        if self.balls.len() >= max {
+            return Err(RuntimeError::TooManyBalls(max));
+        }
+        let id = BallId(self.next_ball);
+        self.next_ball += 1;
+        let handle = spawn_ball(
+            &mut self.state,
+            throw.mass,
+            throw.radius,
+            throw.position,
+            throw.velocity,
+            Owner::Striker(id.0),
+        );
+        self.balls.push(BallState {
+            id,
+            handle,
+            thrown: self.time,
+        });
+        self.stats.balls_thrown += 1;
+        Ok(id)
+    }
+
+    /// Throws `ball` at actor `target` as a scenario does: launched from `ball`'s azimuth,
+    /// height and distance around the actor's heading now, aimed (ballistically) at its target
+    /// body's predicted centre of mass.
+    pub fn throw_at(&mut self, target: ActorId, ball: &Ball) -> Result<BallId, RuntimeError> {
+        ball.validate()?;
+        let i = self.index(target)?;
+        let r = &self.reactor;
+        let c = &r.library.character;
+        let now = self.actors[i].pose;
+        let heading = HeadingFrame::from_root(now.root_position, now.rotations[0]);
+        let body = ball.target.index();
+        let aim = |t: f32| {
+            let mut p = forward_kinematics(c, &self.predict(i, t))[body]
+                .transform_point(c.mass_properties[body].center_of_mass);
+            p.y = p
+                .y
+                .max(ball.radius * crate::physics::simulate::AIM_ABOVE_GROUND_RADII);
+            p
+        };
+        let (position, velocity, _) = ball.launch(&heading, r.config.physics.gravity, aim);
+        self.throw(&Throw {
+            position,
+            velocity,
+            mass: ball.mass,
+            radius: ball.radius,
+        })
+    }
+
+    /// A direct hit from game code (melee, explosion): `impulse` (N·s, world) at `point` (m,
+    /// world) on `body` of actor `id`; the actor reacts from its state now.
+    pub fn push(
+        &mut self,
+        id: ActorId,
+        body: Body,
+        point: Vec3,
+        impulse: Vec3,
+    ) -> Result<(), RuntimeError> {
+        check_point("push point", point)?;
+        check_vector("push impulse", impulse, &PUSH_IMPULSE_RANGE)?;
+        let i = self.index(id)?;
+        let dt = self.params.dt;
+        let r = &self.reactor;
+        let events_before = self.events.len();
+        self.actors[i].hit(
+            r,
+            &mut self.state,
+            self.ground,
+            self.time,
+            dt,
+            body,
+            &mut self.events,
+        );
+        self.count(events_before);
+        let h = self.actors[i].ragdoll.bodies[body.index()];
+        self.state.bodies[h].apply_impulse_at_point(impulse, point, true);
+        Ok(())
+    }
+
+    /// Advances the stage by `dt` seconds of game time: fixed physics steps through an
+    /// accumulator, at most [`crate::runtime::ReactorConfig::max_substeps`] (the rest is
+    /// dropped and reported). Events of this call replace the last call's.
+    pub fn step(&mut self, dt: f32) -> Result<StepReport, RuntimeError> {
+        check_range("dt", dt, &STEP_DT_RANGE)?;
+        self.events.clear();
+        let h = self.params.dt as f64;
+        self.accumulator += dt as f64;
+        // A hair of slack so 1/60 s makes exactly four 1/240 s steps.
+        let mut n = ((self.accumulator + 1e-9) / h).floor() as u64;
+        let max = self.reactor.config.max_substeps as u64;
+        let mut dropped = 0.0;
+        if n > max {
+            dropped = (n - max) as f64 * h;
+            n = max;
+            self.accumulator -= dropped;
+        }
+        for _ in 0..n {
+            self.substep();
+            self.accumulator -= h;
+        }
+        self.accumulator = self.accumulator.max(0.0);
+        self.stats.dropped_s += dropped;
+        Ok(StepReport {
+            substeps: n as u32,
+            dropped_s: dropped,
+        })
+    }
+
+    /// Counts the events from `from` on into the stats.
+    fn count(&mut self, from: usize) {
+        for e in &self.events[from..] {
+            match e.kind {
+                EventKind::Contact { rehit, .. } => {
+                    self.stats.hits += 1;
+                    self.stats.rehits += u64::from(rehit);
+                }
+                EventKind::Decided { .. } => self.stats.decisions += 1,
+                EventKind::DecisionFailed => self.stats.decision_failures += 1,
+                EventKind::GotUp => self.stats.got_up += 1,
+                EventKind::BackToBase => self.stats.returned_to_base += 1,
+                _ => {}
+            }
+        }
+    }
+
+    /// One physics step.
+    fn substep(&mut self) {
+        let events_before = self.events.len();
+        let dt = self.params.dt;
+        let now = self.time;
+        let r = Arc::clone(&self.reactor);
+        let cooldown = r.config.rehit_cooldown_s as f64;
+        // Balls about to touch a character still playing motion: it turns dynamic first.
+        {
+            let query = ragdoll_query(&self.state);
+            for ball in &self.balls {
+                let speed = self.state.bodies[ball.handle.body].linvel().length();
+                if speed < r.config.min_hit_speed {
+                    continue;
+                }
+                let Some(collider) =
+                    ball_cast(&query, &self.state, &ball.handle, BALL_CAST_STEPS * dt)
+                else {
+                    continue;
+                };
+                let Owner::Ragdoll { tag, body } =
+                    Owner::from_user_data(self.state.colliders[collider].user_data)
+                else {
+                    continue;
+                };
+                let Ok(i) = self.actors.binary_search_by_key(&ActorId(tag), |a| a.id) else {
+                    continue;
+                };
+                if !self.actors[i].is_dynamic() {
+                    self.hits.push((i, body, BALL_KEY | ball.id.0 as u64));
+                }
+            }
+        }
+        self.apply_hits(now, cooldown);
+        for a in &mut self.actors {
+            a.before_step(&r, &mut self.state, now, dt, &mut self.events);
+        }
+        step_state(
+            &mut self.pipeline,
+            &self.params,
+            r.config.physics.gravity,
+            &mut self.state,
+        );
+        let end = now + dt as f64;
+        self.time = end;
+        self.stats.steps += 1;
+        self.due.clear();
+        for (i, a) in self.actors.iter_mut().enumerate() {
+            if a.after_step(&r, &self.state, self.ground, end, dt) {
+                self.due.push(i);
+            }
+        }
+        self.decide(end);
+        self.scan_contacts(end, cooldown);
+        self.apply_hits(end, cooldown);
+        let lifetime = r.config.ball_lifetime_s as f64;
+        let state = &mut self.state;
+        let mut removed = 0;
+        self.balls.retain(|b| {
+            let p = state.bodies[b.handle.body].translation();
+            let keep = end - b.thrown < lifetime && p.is_finite() && p.y > BALL_FLOOR_Y;
+            if !keep {
+                state.bodies.remove(
+                    b.handle.body,
+                    &mut state.islands,
+                    &mut state.colliders,
+                    &mut state.impulse_joints,
+                    &mut state.multibody_joints,
+                    &mut state.soft_bodies,
+                    true,
+                );
+                removed += 1;
+            }
+            keep
+        });
+        self.stats.balls_removed += removed;
+        self.count(events_before);
+    }
+
+    /// The decisions due this step; independent of one another, so they run in parallel
+    /// (rayon) when several are due, with the same results on any number of threads.
+    fn decide(&mut self, now: f64) {
+        if self.due.is_empty() {
+            return;
+        }
+        use rayon::prelude::*;
+        let r = Arc::clone(&self.reactor);
+        let state = &self.state;
+        let actors = &self.actors;
+        let run = |&i: &usize| {
+            let a = &actors[i];
+            let Mode::Dynamic { held, .. } = a.mode else {
+                return Err(RuntimeError::NoCandidates);
+            };
+            let velocities = a.ragdoll.velocities(state);
+            r.decide(&a.track, &a.transforms, &velocities, &held)
+        };
+        let results: Vec<_> = if self.due.len() > 1 {
+            self.due.par_iter().map(run).collect()
+        } else {
+            self.due.iter().map(run).collect()
+        };
+        for (&i, result) in self.due.iter().zip(results) {
+            match result {
+                Ok((decision, _)) => {
+                    self.actors[i].apply_decision(&r, decision, now, &mut self.events)
+                }
+                Err(e) => {
+                    self.actors[i].abandon(&r, &mut self.state, now, &mut self.events);
+                    self.last_error = Some(e);
+                }
+            }
+        }
+    }
+
+    /// Contacts of the step just taken that are hits: characters touching characters, balls
+    /// touching simulated characters hard enough (see [`crate::runtime::ReactorConfig`]).
+    fn scan_contacts(&mut self, now: f64, cooldown: f64) {
+        let threshold = self.reactor.config.hit_impulse_ns;
+        let find = |actors: &[Actor], tag: u32| {
+            actors
+                .binary_search_by_key(&ActorId(tag), |a| a.id)
+                .ok()
+        };
+        for pair in self.state.narrow_phase.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let owner = |h: ColliderHandle| Owner::from_user_data(self.state.colliders[h].user_data);
+            let impulse = pair.total_impulse_magnitude();
+            match (owner(pair.collider1), owner(pair.collider2)) {
+                (Owner::Ragdoll { tag: a, body: ba }, Owner::Ragdoll { tag: b, body: bb }) => {
+                    let (Some(ia), Some(ib)) = (find(&self.actors, a), find(&self.actors, b))
+                    else {
+                        continue;
+                    };
+                    let (x, y) = (&self.actors[ia], &self.actors[ib]);
+                    let (kx, ky) = (!x.is_dynamic(), !y.is_dynamic());
+                    let (hit_x, hit_y) = if kx && ky {
+                        let (sx, sy) = (x.is_striker(), y.is_striker());
+                        (!sx || sy, !sy || sx)
+                    } else {
+                        (kx && impulse > threshold, ky && impulse > threshold)
+                    };
+                    if hit_x {
+                        self.hits.push((ia, ba, b as u64));
+                    }
+                    if hit_y {
+                        self.hits.push((ib, bb, a as u64));
+                    }
+                    refresh(&mut self.actors, ia, b as u64, now, cooldown);
+                    refresh(&mut self.actors, ib, a as u64, now, cooldown);
+                }
+                (Owner::Striker(ball), Owner::Ragdoll { tag, body })
+                | (Owner::Ragdoll { tag, body }, Owner::Striker(ball)) => {
+                    let Some(i) = find(&self.actors, tag) else {
+                        continue;
+                    };
+                    let key = BALL_KEY | ball as u64;
+                    let speed = self
+                        .balls
+                        .iter()
+                        .find(|b| b.id.0 == ball)
+                        .map_or(0.0, |b| self.state.bodies[b.handle.body].linvel().length());
+                    // A ball at rest is kicked, not a hit; a flying one hits a character still
+                    // playing motion (the cast missed it), and a simulated one hard enough.
+                    let hit = if self.actors[i].is_dynamic() {
+                        impulse > threshold
+                    } else {
+                        speed >= self.reactor.config.min_hit_speed
+                    };
+                    if hit {
+                        self.hits.push((i, body, key));
+                    }
+                    refresh(&mut self.actors, i, key, now, cooldown);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// Hits found this step, each actor at most once, a striker still touching within the
+    /// cooldown not again.
+    fn apply_hits(&mut self, now: f64, cooldown: f64) {
+        let r = Arc::clone(&self.reactor);
+        let dt = self.params.dt;
+        for k in 0..self.hits.len() {
+            let (i, body, key) = self.hits[k];
+            let a = &mut self.actors[i];
+            let same = matches!(a.last_striker, Some((s, t)) if s == key && now - t < cooldown);
+            let already = matches!(a.mode, Mode::Dynamic { contact, .. } if contact == now);
+            if same || already {
+                continue;
+            }
+            a.last_striker = Some((key, now));
+            a.hit(&r, &mut self.state, self.ground, now, dt, body, &mut self.events);
+        }
+        self.hits.clear();
+    }
+
+    /// A hash of every actor's id and pose bits now (FNV-1a).
+    pub fn pose_hash(&self) -> u64 {
+        let mut h = Fnv1a::default();
+        for a in &self.actors {
+            h.write(&a.id.0.to_le_bytes());
+            a.pose
+                .root_position
+                .to_array()
+                .into_iter()
+                .chain(a.pose.rotations.iter().flat_map(|q| q.to_array()))
+                .for_each(|x| h.write_f32(x));
+        }
+        h.finish()
+    }
+
+    /// A copy of everything the stage simulates (the physics pipeline's scratch space aside):
+    /// stepping the copy gives the same bits as stepping the original.
+    pub fn snapshot(&self) -> Stage {
+        Stage {
+            reactor: Arc::clone(&self.reactor),
+            state: self.state.clone(),
+            ground: self.ground,
+            params: self.params,
+            pipeline: PhysicsPipeline::new(),
+            actors: self.actors.clone(),
+            balls: self.balls.clone(),
+            next_actor: self.next_actor,
+            next_ball: self.next_ball,
+            time: self.time,
+            accumulator: self.accumulator,
+            events: self.events.clone(),
+            due: Vec::with_capacity(SCRATCH_CAPACITY),
+            hits: Vec::with_capacity(SCRATCH_CAPACITY),
+            stats: self.stats,
+            last_error: self.last_error.clone(),
+        }
+    }
+
+    /// Every body of every actor is finite and no body is faster than `speed` m/s.
+    pub fn health(&self, speed: f32) -> (bool, bool) {
+        let mut finite = true;
+        let mut calm = true;
+        for a in &self.actors {
+            for i in 0..BODY_COUNT {
+                let b = &self.state.bodies[a.ragdoll.bodies[i]];
+                finite &= b.translation().is_finite() && b.linvel().is_finite();
+                calm &= b.linvel().length() <= speed;
+            }
+        }
+        (finite, calm)
+    }
+}
+
+/// The striker `key` still touches actor `i`: its cooldown restarts.
+fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
+    if let Some((k, t)) = &mut actors[i].last_striker
+        && *k == key
+        && now - *t < cooldown
+    {
+        *t = now;
+    }
+}
