@@ -21,6 +21,7 @@ use recoil::{Body, Character};
 
 mod experiment;
 mod learn;
+mod runtime;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -220,6 +221,27 @@ enum Command {
         impacts: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The runtime's crowd benchmark: N actors (walk and idle) on one stage, random throws and
+    /// pushes, stepped at 60 Hz as fast as the machine allows.
+    Crowd {
+        /// Number of actors.
+        #[arg(long, default_value_t = 100)]
+        actors: usize,
+        /// Simulated seconds.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Hits (throws and pushes) per actor per second.
+        #[arg(long, default_value_t = recoil::training::crowd::DEFAULT_HIT_RATE)]
+        hit_rate: f32,
+        /// Worker threads (decisions due in the same step run in parallel).
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -550,6 +572,25 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             json,
         } => cmd_stress(&library, impacts, seed, json),
+        Command::Crowd {
+            actors,
+            seconds,
+            seed,
+            hit_rate,
+            threads,
+            json,
+        } => runtime::cmd_crowd(
+            &library,
+            &recoil::training::crowd::CrowdConfig {
+                actors,
+                seconds,
+                seed,
+                hit_rate,
+                ..Default::default()
+            },
+            threads,
+            json,
+        ),
         Command::Render {
             clip,
             bvh,

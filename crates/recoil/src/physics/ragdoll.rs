@@ -60,17 +60,40 @@ impl Owner {
     }
 }
 
+/// The `user_data` bit of a ragdoll collider whose kinematic motion strikes (an opponent's
+/// punch): it pushes simulated characters it touches.
+const STRIKING: u128 = 1 << 99;
+
 /// Contact filter of every world with ragdolls: the bodies of one ragdoll never touch each
-/// other (the trunk capsules overlap; the joints hold them), bodies of different ragdolls do.
+/// other (the trunk capsules overlap; the joints hold them). Bodies of different ragdolls
+/// touch; a kinematic character's bodies only *push* a simulated one when they strike
+/// ([`Ragdoll::set_striking`]) — otherwise the contact is reported (the runtime reads it as a
+/// hit) but not solved, so a clip played kinematically through a fallen body cannot shove it
+/// with infinite mass.
 pub struct RagdollHooks;
 
 impl PhysicsHooks for RagdollHooks {
     fn filter_contact_pair(&self, context: &PairFilterContext) -> Option<SolverFlags> {
-        let owner = |h: ColliderHandle| Owner::from_user_data(context.colliders[h].user_data);
-        match (owner(context.collider1), owner(context.collider2)) {
-            (Owner::Ragdoll { tag: a, .. }, Owner::Ragdoll { tag: b, .. }) if a == b => None,
-            _ => Some(SolverFlags::COMPUTE_RIGID_IMPULSES),
+        let data = |h: ColliderHandle| context.colliders[h].user_data;
+        let (d1, d2) = (data(context.collider1), data(context.collider2));
+        let (Owner::Ragdoll { tag: a, .. }, Owner::Ragdoll { tag: b, .. }) =
+            (Owner::from_user_data(d1), Owner::from_user_data(d2))
+        else {
+            return Some(SolverFlags::COMPUTE_RIGID_IMPULSES);
+        };
+        if a == b {
+            return None;
         }
+        let kinematic = |h: Option<RigidBodyHandle>| {
+            h.and_then(|h| context.bodies.get(h))
+                .is_some_and(|b| b.is_kinematic())
+        };
+        let (k1, k2) = (kinematic(context.rigid_body1), kinematic(context.rigid_body2));
+        let pushes = (k1 && d1 & STRIKING != 0) || (k2 && d2 & STRIKING != 0);
+        if k1 != k2 && !pushes {
+            return Some(SolverFlags::empty());
+        }
+        Some(SolverFlags::COMPUTE_RIGID_IMPULSES)
     }
 }
 
@@ -368,6 +391,15 @@ impl Ragdoll {
         state.bodies[self.bodies[0]].is_dynamic()
     }
 
+    /// Enables (simulated) or disables (kinematic) the ragdoll's joints.
+    fn enable_joints(&self, state: &mut WorldState, on: bool) {
+        for h in self.joints.iter().flatten() {
+            if let Some(j) = state.impulse_joints.get_mut(*h, true) {
+                j.data.set_enabled(on);
+            }
+        }
+    }
+
     /// Places every body at `transforms` with `velocities` and makes it dynamic.
     pub fn make_dynamic(
         &self,
@@ -375,6 +407,7 @@ impl Ragdoll {
         transforms: &[BodyTransform; BODY_COUNT],
         velocities: &[BodyVelocity; BODY_COUNT],
     ) {
+        self.enable_joints(state, true);
         for ((h, t), v) in self.bodies.iter().zip(transforms).zip(velocities) {
             let body = &mut state.bodies[*h];
             body.set_body_type(RigidBodyType::Dynamic, true);
@@ -384,10 +417,17 @@ impl Ragdoll {
         }
     }
 
-    /// Makes every body kinematic (position-based), staying where it is.
-    pub fn make_kinematic(&self, state: &mut WorldState) {
-        for h in &self.bodies {
-            state.bodies[*h].set_body_type(RigidBodyType::KinematicPositionBased, true);
+    /// Makes every body kinematic (position-based) and puts it at `transforms` at rest: a
+    /// teleport, so the jump from where the simulation left a body to where the motion wants
+    /// it is not one step's huge velocity pushing whatever it touches.
+    pub fn make_kinematic(&self, state: &mut WorldState, transforms: &[BodyTransform; BODY_COUNT]) {
+        self.enable_joints(state, false);
+        for (h, t) in self.bodies.iter().zip(transforms) {
+            let body = &mut state.bodies[*h];
+            body.set_body_type(RigidBodyType::KinematicPositionBased, true);
+            body.set_position(pose3(t.position, t.rotation), true);
+            body.set_linvel(Vec3::ZERO, true);
+            body.set_angvel(Vec3::ZERO, true);
         }
     }
 
@@ -399,6 +439,25 @@ impl Ragdoll {
     ) {
         for (h, t) in self.bodies.iter().zip(transforms) {
             state.bodies[*h].set_next_kinematic_position(pose3(t.position, t.rotation));
+        }
+    }
+
+    /// Marks the ragdoll's colliders as striking (or not): see [`RagdollHooks`]. Striking
+    /// colliders also touch other kinematic characters (two characters both playing motion
+    /// pass through each other otherwise: the pairs are not even computed).
+    pub fn set_striking(&self, state: &mut WorldState, on: bool) {
+        for h in &self.colliders {
+            let c = &mut state.colliders[*h];
+            c.user_data = if on {
+                c.user_data | STRIKING
+            } else {
+                c.user_data & !STRIKING
+            };
+            c.set_active_collision_types(if on {
+                ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_KINEMATIC
+            } else {
+                ActiveCollisionTypes::default()
+            });
         }
     }
 
@@ -455,11 +514,6 @@ pub fn insert_ragdoll(
             .restitution(config.body_restitution)
             .collision_groups(groups)
             .active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS)
-            // Kinematic characters touching each other (an opponent's punch, two walkers
-            // bumping) are contacts too: the runtime reads them as hits.
-            .active_collision_types(
-                ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_KINEMATIC,
-            )
             .user_data(Owner::Ragdoll { tag, body: b }.user_data());
         colliders[i] = state
             .colliders
@@ -473,12 +527,15 @@ pub fn insert_ragdoll(
                 .limits(JointAxis::AngX, [lim.min.x, lim.max.x])
                 .limits(JointAxis::AngY, [lim.min.y, lim.max.y])
                 .limits(JointAxis::AngZ, [lim.min.z, lim.max.z]);
-            joints[i] = Some(state.impulse_joints.insert(
-                bodies[p.index()],
-                bodies[i],
-                joint,
-                true,
-            ));
+            let handle = state
+                .impulse_joints
+                .insert(bodies[p.index()], bodies[i], joint, true);
+            // A kinematic ragdoll's joints hold nothing (the motion places every body); solved
+            // anyway they cost as much as a simulated character's.
+            if let Some(j) = state.impulse_joints.get_mut(handle, false) {
+                j.data.set_enabled(false);
+            }
+            joints[i] = Some(handle);
         }
     }
     Ragdoll {

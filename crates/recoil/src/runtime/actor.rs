@@ -12,6 +12,7 @@ use crate::physics::track::TrackFrame;
 use crate::response::align::GroundTransform;
 use crate::response::blend::eased;
 use crate::response::lookahead::Lookahead;
+use crate::runtime::foresight::{Foresight, StrikerCopy};
 use crate::runtime::reactor::{Decision, MotionRef, Reactor};
 use glam::Vec3;
 use rapier3d::prelude::ColliderHandle;
@@ -199,6 +200,11 @@ pub struct Actor {
     pub(crate) last_striker: Option<(u64, f64)>,
     /// Hit since it last was on its base motion.
     pub(crate) reacting: bool,
+    /// The look-ahead simulation of the current hit.
+    pub(crate) foresight: Option<Box<Foresight>>,
+    /// What hit it, to copy into a look-ahead world made at the start of the next step (so a
+    /// push's impulse is in the copied velocities).
+    pub(crate) pending: Option<StrikerCopy>,
 }
 
 impl Actor {
@@ -280,6 +286,7 @@ impl Actor {
 
     /// A hit at stage time `now` on `body`: the actor simulates from its current bodies (and,
     /// from kinematic motion, their velocities) with the pass-1 servos holding its pose.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn hit(
         &mut self,
         reactor: &Reactor,
@@ -288,6 +295,7 @@ impl Actor {
         now: f64,
         dt: f32,
         body: Body,
+        striker: StrikerCopy,
         events: &mut Vec<Event>,
     ) {
         let c = &reactor.library.character;
@@ -308,6 +316,8 @@ impl Actor {
             plan: None,
         };
         self.state = ActorState::Ragdoll;
+        self.foresight = None;
+        self.pending = Some(striker);
         self.track.clear();
         self.track.push(TrackFrame::record_ragdoll(
             state,
@@ -322,6 +332,23 @@ impl Actor {
             time: now,
             kind: EventKind::Contact { body, rehit },
         });
+    }
+
+    /// Makes the look-ahead world of a hit from the bodies now (see [`Actor::pending`]).
+    pub(crate) fn start_foresight(&mut self, reactor: &Reactor, state: &WorldState) {
+        let Some(striker) = self.pending.take() else {
+            return;
+        };
+        let Mode::Dynamic { held, .. } = self.mode else {
+            return;
+        };
+        self.foresight = Some(Box::new(Foresight::new(
+            reactor,
+            &self.ragdoll.transforms(state),
+            &self.ragdoll.velocities(state),
+            &held,
+            striker,
+        )));
     }
 
     /// Before a physics step from `now` to `now + dt`: kinematic motion advances and its
@@ -358,13 +385,16 @@ impl Actor {
                     turn: glam::Quat::IDENTITY,
                     shift: Vec3::ZERO,
                 });
-                self.ragdoll.make_kinematic(state);
+                let play = Playback {
+                    motion: MotionRef::Entry(plan.entry),
+                    frame: plan.fm + (f - plan.fs),
+                    place,
+                };
+                let c = &reactor.library.character;
+                self.ragdoll
+                    .make_kinematic(state, &forward_kinematics(c, &play.pose(reactor)));
                 self.mode = Mode::Kinematic {
-                    play: Playback {
-                        motion: MotionRef::Entry(plan.entry),
-                        frame: plan.fm + (f - plan.fs),
-                        place,
-                    },
+                    play,
                     transition: None,
                 };
                 self.state = ActorState::Clip;
@@ -456,6 +486,9 @@ impl Actor {
                 done: 0.0,
                 length: reactor.config.window.window as f32,
             });
+            if let MotionRef::Opponent(_) = play.motion {
+                self.ragdoll.set_striking(state, false);
+            }
             match play.motion {
                 MotionRef::Base(_) => {}
                 _ => {
@@ -619,7 +652,7 @@ impl Actor {
             _ => MotionRef::Base(self.base),
         };
         let raw = reactor.clip(to).sample_frame(0.0);
-        self.ragdoll.make_kinematic(state);
+        self.ragdoll.make_kinematic(state, &self.transforms);
         self.mode = Mode::Kinematic {
             play: Playback {
                 motion: to,

@@ -40,6 +40,7 @@
 //! ```
 
 pub mod actor;
+pub mod foresight;
 pub mod reactor;
 pub mod stage;
 

@@ -3,11 +3,11 @@
 //! of every clip (where each reaction, get-up and punch hands over to a base motion), and the
 //! decision itself (features, classification, the look-ahead simulation, the alignment).
 
-use crate::character::BODY_COUNT;
 use crate::library::{BaseKind, Library};
-use crate::motion::{BodyTransform, BodyVelocity, Clip, Pose};
+use crate::motion::{Clip, Pose};
 use crate::physics::controller::{Controller, ControllerConfig};
-use crate::physics::ragdoll::{PhysicsConfig, World};
+use crate::physics::ragdoll::PhysicsConfig;
+use crate::runtime::foresight::Foresight;
 use crate::physics::track::{Track, TrackFrame};
 use crate::response::align::{
     Alignment, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
@@ -62,6 +62,11 @@ pub struct ReactorConfig {
     pub rehit_cooldown_s: f32,
     /// A ball slower than this cannot hit a character still playing motion, m/s.
     pub min_hit_speed: f32,
+    /// Private look-ahead steps run per live physics step after a contact: enough that the
+    /// whole search span (≈ 1.13 s) is simulated before the decision (0.2 s).
+    pub foresight_steps_per_step: u32,
+    /// Physics rate of the look-ahead worlds, Hz (the stage's own is `physics.rate_hz`).
+    pub foresight_rate_hz: f32,
 }
 
 /// Default decision instant, s (the paper records features 0–0.2 s after contact).
@@ -89,6 +94,13 @@ pub const DEFAULT_HIT_IMPULSE_NS: f32 = 5.0;
 pub const DEFAULT_REHIT_COOLDOWN_S: f32 = 0.4;
 /// Default slowest hitting ball, m/s.
 pub const DEFAULT_MIN_HIT_SPEED: f32 = 1.0;
+/// Default look-ahead steps per live step (at the default rates: 1.13 s of look-ahead in
+/// 0.11 s of live time).
+pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 5;
+/// Default look-ahead physics rate, Hz: half the stage's; the look-ahead only feeds the
+/// alignment (pass-1 gains are soft), and it is a third of the crowd's physics at 240 Hz
+/// (100 actors: real-time factor 0.58 → 0.70 measured side by side).
+pub const DEFAULT_FORESIGHT_RATE_HZ: f32 = 120.0;
 
 impl Default for ReactorConfig {
     fn default() -> Self {
@@ -112,6 +124,8 @@ impl Default for ReactorConfig {
             hit_impulse_ns: DEFAULT_HIT_IMPULSE_NS,
             rehit_cooldown_s: DEFAULT_REHIT_COOLDOWN_S,
             min_hit_speed: DEFAULT_MIN_HIT_SPEED,
+            foresight_steps_per_step: DEFAULT_FORESIGHT_STEPS_PER_STEP,
+            foresight_rate_hz: DEFAULT_FORESIGHT_RATE_HZ,
         }
     }
 }
@@ -166,7 +180,7 @@ pub struct Decision {
 pub struct DecisionTimings {
     pub features: f64,
     pub classify: f64,
-    /// The look-ahead simulation on the snapshot of the actor's bodies.
+    /// What was left of the look-ahead simulation at the decision instant.
     pub physics: f64,
     pub align: f64,
     /// All of it, without the diagnostic exhaustive search: the per-hit spike.
@@ -406,38 +420,35 @@ impl Reactor {
             + (self.config.window.window + 1) as f32 / self.fps()
     }
 
-    /// The decision for one hit (the paper's "rewind"): the live frames since contact give the
-    /// features; a private world holding only this actor's bodies (positions and velocities
-    /// now) and the ground simulates ahead with the pass-1 servos holding `held`, far enough to
-    /// search the fs span; the selector's candidates are aligned on the whole track.
+    /// The decision for one hit: the live frames since contact give the features; the
+    /// look-ahead track (`foresight`, finished here if it has not yet covered the search span)
+    /// is what the selector's candidates are aligned on.
     pub fn decide(
         &self,
         live: &[TrackFrame],
-        transforms: &[BodyTransform; BODY_COUNT],
-        velocities: &[BodyVelocity; BODY_COUNT],
-        held: &Pose,
+        foresight: &mut Foresight,
     ) -> Result<(Decision, DecisionTrack), RuntimeError> {
         let start = Instant::now();
         let mut timings = DecisionTimings::default();
         let fps = self.fps();
-        let mut track = Track {
+        let t = Instant::now();
+        let live_track = Track {
             fps,
-            frames: Vec::with_capacity((self.track_s() * fps) as usize + 2),
+            frames: live.to_vec(),
             snapshots: Vec::new(),
         };
-        track.frames.extend_from_slice(live);
-        let t = Instant::now();
-        let features = self.config.features.extract(&track)?;
+        let features = self.config.features.extract(&live_track)?;
         timings.features = ms(t);
         let t = Instant::now();
         let selection = self.selector.select(&features, self.library.entries.len());
         timings.classify = ms(t);
 
         let t = Instant::now();
-        self.simulate_ahead(&mut track, transforms, velocities, held);
+        foresight.finish(self);
         timings.physics = ms(t);
 
         let t = Instant::now();
+        let track = foresight.track.clone();
         let poses: Vec<Pose> = track.frames.iter().map(|f| f.pose).collect();
         let body_data = MotionFeatures::new("simulation", &self.library.character, &poses, fps)?;
         let mut best: Option<Alignment> = None;
@@ -511,37 +522,6 @@ impl Reactor {
                 )?)
             })
             .collect()
-    }
-
-    /// Appends look-ahead frames to `track` (which holds the live frames from contact) until
-    /// it covers [`Reactor::track_s`].
-    fn simulate_ahead(
-        &self,
-        track: &mut Track,
-        transforms: &[BodyTransform; BODY_COUNT],
-        velocities: &[BodyVelocity; BODY_COUNT],
-        held: &Pose,
-    ) {
-        let c = &self.library.character;
-        let pose = crate::physics::ragdoll::pose_from_transforms(transforms);
-        let mut world = World::new(c, &pose, self.config.physics.clone());
-        world
-            .ragdoll
-            .make_dynamic(&mut world.state, transforms, velocities);
-        self.pass1.set_targets(&mut world, held, None);
-        let dt = world.dt();
-        let fps = track.fps;
-        let t0 = track.frames.last().map_or(0.0, |f| f.time);
-        let end = self.track_s();
-        let mut since = t0;
-        while since + 0.5 * dt < end {
-            world.step();
-            since += dt;
-            let next = track.frames.len() as f32 / fps;
-            if since + 0.5 * dt >= next {
-                track.frames.push(TrackFrame::record(&world, c, next, 0.0));
-            }
-        }
     }
 
     /// True when `pose` lies on the ground (its pelvis lower than

@@ -1,7 +1,7 @@
 //! The stage: one physics world holding many actors, the ground and thrown balls, stepped by
 //! the game once per frame.
 
-use crate::character::{BODY_COUNT, Body};
+use crate::character::Body;
 use crate::hash::Fnv1a;
 use crate::library::BaseKind;
 use crate::motion::{HeadingFrame, Pose, forward_kinematics};
@@ -16,6 +16,7 @@ use crate::physics::ragdoll::{
 use crate::response::align::GroundTransform;
 use crate::runtime::RuntimeError;
 use crate::runtime::actor::{Actor, ActorId, ActorState, Event, EventKind, Mode, Playback, anchor};
+use crate::runtime::foresight::{Foresight, StrikerCopy};
 use crate::runtime::reactor::{MotionRef, Reactor};
 use glam::Vec3;
 use rapier3d::prelude::{ColliderHandle, IntegrationParameters, PhysicsPipeline};
@@ -70,6 +71,8 @@ pub struct BallId(pub u32);
 struct BallState {
     id: BallId,
     handle: BallHandle,
+    /// kg.
+    mass: f32,
     /// Stage time of the throw, s.
     thrown: f64,
 }
@@ -297,7 +300,10 @@ impl Stage {
             frame: 0.0,
             place: GroundTransform { turn, shift },
         };
-        Ok(self.insert(base, play))
+        let id = self.insert(base, play);
+        let a = self.actors.last().expect("just inserted");
+        a.ragdoll.set_striking(&mut self.state, true);
+        Ok(id)
     }
 
     /// Where actor `i` will be `t` seconds from now if nothing hits it (its current playback
@@ -344,6 +350,8 @@ impl Stage {
             decision: None,
             last_striker: None,
             reacting: false,
+            foresight: None,
+            pending: None,
         });
         id
     }
@@ -380,6 +388,7 @@ impl Stage {
         self.balls.push(BallState {
             id,
             handle,
+            mass: throw.mass,
             thrown: self.time,
         });
         self.stats.balls_thrown += 1;
@@ -436,6 +445,7 @@ impl Stage {
             self.time,
             dt,
             body,
+            StrikerCopy::None,
             &mut self.events,
         );
         self.count(events_before);
@@ -525,6 +535,7 @@ impl Stage {
         }
         self.apply_hits(now, cooldown);
         for a in &mut self.actors {
+            a.start_foresight(&r, &self.state);
             a.before_step(&r, &mut self.state, now, dt, &mut self.events);
         }
         step_state(
@@ -536,6 +547,7 @@ impl Stage {
         let end = now + dt as f64;
         self.time = end;
         self.stats.steps += 1;
+        self.advance_foresights();
         self.due.clear();
         for (i, a) in self.actors.iter_mut().enumerate() {
             if a.after_step(&r, &self.state, self.ground, end, dt) {
@@ -569,30 +581,53 @@ impl Stage {
         self.count(events_before);
     }
 
-    /// The decisions due this step; independent of one another, so they run in parallel
-    /// (rayon) when several are due, with the same results on any number of threads.
+    /// Every running look-ahead simulation takes its few private steps; they are independent
+    /// of one another, so they run in parallel (rayon) with the same results on any number of
+    /// threads.
+    fn advance_foresights(&mut self) {
+        use rayon::prelude::*;
+        let r = &*self.reactor;
+        let steps = r.config.foresight_steps_per_step;
+        let running = self
+            .actors
+            .iter()
+            .filter(|a| a.foresight.as_ref().is_some_and(|f| !f.is_done()))
+            .count();
+        let advance = |a: &mut Actor| {
+            if let Some(f) = &mut a.foresight {
+                f.advance(r, steps);
+            }
+        };
+        if running > 1 {
+            self.actors.par_iter_mut().for_each(advance);
+        } else {
+            self.actors.iter_mut().for_each(advance);
+        }
+    }
+
+    /// The decisions due this step (in parallel when several are due, as above).
     fn decide(&mut self, now: f64) {
         if self.due.is_empty() {
             return;
         }
         use rayon::prelude::*;
         let r = Arc::clone(&self.reactor);
-        let state = &self.state;
+        let mut work: Vec<(usize, Option<Box<Foresight>>)> = self
+            .due
+            .iter()
+            .map(|&i| (i, self.actors[i].foresight.take()))
+            .collect();
         let actors = &self.actors;
-        let run = |&i: &usize| {
-            let a = &actors[i];
-            let Mode::Dynamic { held, .. } = a.mode else {
-                return Err(RuntimeError::NoCandidates);
-            };
-            let velocities = a.ragdoll.velocities(state);
-            r.decide(&a.track, &a.transforms, &velocities, &held)
+        let run = |(i, foresight): &mut (usize, Option<Box<Foresight>>)| match foresight {
+            Some(f) => r.decide(&actors[*i].track, f),
+            None => Err(RuntimeError::NoCandidates),
         };
-        let results: Vec<_> = if self.due.len() > 1 {
-            self.due.par_iter().map(run).collect()
+        let results: Vec<_> = if work.len() > 1 {
+            work.par_iter_mut().map(run).collect()
         } else {
-            self.due.iter().map(run).collect()
+            work.iter_mut().map(run).collect()
         };
-        for (&i, result) in self.due.iter().zip(results) {
+        for ((i, _), result) in work.into_iter().zip(results) {
             match result {
                 Ok((decision, _)) => {
                     self.actors[i].apply_decision(&r, decision, now, &mut self.events)
@@ -678,16 +713,54 @@ impl Stage {
         let dt = self.params.dt;
         for k in 0..self.hits.len() {
             let (i, body, key) = self.hits[k];
-            let a = &mut self.actors[i];
+            let a = &self.actors[i];
             let same = matches!(a.last_striker, Some((s, t)) if s == key && now - t < cooldown);
             let already = matches!(a.mode, Mode::Dynamic { contact, .. } if contact == now);
             if same || already {
                 continue;
             }
+            let striker = self.striker_copy(key);
+            let a = &mut self.actors[i];
             a.last_striker = Some((key, now));
-            a.hit(&r, &mut self.state, self.ground, now, dt, body, &mut self.events);
+            a.hit(
+                &r,
+                &mut self.state,
+                self.ground,
+                now,
+                dt,
+                body,
+                striker,
+                &mut self.events,
+            );
         }
         self.hits.clear();
+    }
+
+    /// A copy of the striker `key` (a ball, or an actor playing motion) for a look-ahead world.
+    fn striker_copy(&self, key: u64) -> StrikerCopy {
+        if key & BALL_KEY != 0 {
+            let id = (key & !BALL_KEY) as u32;
+            return self
+                .balls
+                .iter()
+                .find(|b| b.id.0 == id)
+                .map_or(StrikerCopy::None, |b| {
+                    let body = &self.state.bodies[b.handle.body];
+                    StrikerCopy::Ball {
+                        position: body.translation(),
+                        velocity: body.linvel(),
+                        mass: b.mass,
+                        radius: b.handle.radius,
+                    }
+                });
+        }
+        match self.actors.binary_search_by_key(&ActorId(key as u32), |a| a.id) {
+            Ok(j) => match self.actors[j].mode {
+                Mode::Kinematic { play, .. } => StrikerCopy::Actor(play),
+                Mode::Dynamic { .. } => StrikerCopy::None,
+            },
+            Err(_) => StrikerCopy::None,
+        }
     }
 
     /// A hash of every actor's id and pose bits now (FNV-1a).
@@ -728,16 +801,14 @@ impl Stage {
         }
     }
 
-    /// Every body of every actor is finite and no body is faster than `speed` m/s.
-    pub fn health(&self, speed: f32) -> (bool, bool) {
+    /// Whether every body of `actor` is finite, and whether none is faster than `speed` m/s.
+    pub fn body_health(&self, actor: &Actor, speed: f32) -> (bool, bool) {
         let mut finite = true;
         let mut calm = true;
-        for a in &self.actors {
-            for i in 0..BODY_COUNT {
-                let b = &self.state.bodies[a.ragdoll.bodies[i]];
-                finite &= b.translation().is_finite() && b.linvel().is_finite();
-                calm &= b.linvel().length() <= speed;
-            }
+        for h in &actor.ragdoll.bodies {
+            let b = &self.state.bodies[*h];
+            finite &= b.translation().is_finite() && b.linvel().is_finite();
+            calm &= b.linvel().length() <= speed;
         }
         (finite, calm)
     }

@@ -2,6 +2,7 @@
 //! distributions ([`scenario`]), labelled datasets made by exhaustive search ([`dataset`]),
 //! and the accuracy and regret of classifiers on them ([`evaluate`]).
 
+pub mod crowd;
 pub mod dataset;
 pub mod evaluate;
 pub mod scenario;

@@ -1,0 +1,67 @@
+//! `recoil crowd`: the runtime's crowd benchmark.
+
+use anyhow::{Result, bail};
+use recoil::Library;
+use recoil::runtime::Reactor;
+use recoil::training::crowd::{CrowdConfig, crowd};
+use std::sync::Arc;
+
+/// Most actors `recoil crowd` accepts (the stage's own cap may be lower).
+const MAX_CROWD: usize = 100_000;
+
+pub fn cmd_crowd(library: &Library, config: &CrowdConfig, threads: usize, json: bool) -> Result<()> {
+    if config.actors == 0 || config.actors > MAX_CROWD {
+        bail!("--actors {} is out of range (1 to {MAX_CROWD})", config.actors);
+    }
+    if !(config.seconds.is_finite() && config.seconds > 0.0 && config.seconds <= 3600.0) {
+        bail!("--seconds {} is out of range (0 to 3600)", config.seconds);
+    }
+    if !(config.hit_rate.is_finite() && (0.0..=60.0).contains(&config.hit_rate)) {
+        bail!("--hit-rate {} is out of range (0 to 60 per actor per second)", config.hit_rate);
+    }
+    if threads == 0 || threads > 256 {
+        bail!("--threads {threads} is out of range (1 to 256)");
+    }
+    let reactor = Arc::new(Reactor::with_default_model(library.clone())?);
+    let frames = (config.seconds * config.frame_hz).round() as u64;
+    let bar = if json {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(frames).with_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} frames {per_sec} eta {eta}",
+            )?,
+        )
+    };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let report = pool.install(|| crowd(reactor, config, &|| bar.inc(1)))?;
+    bar.finish_and_clear();
+    let mut value = serde_json::to_value(&report)?;
+    value["threads"] = threads.into();
+    crate::report(json, value, || {
+        format!(
+            "{} actors, {} s at {} Hz on {threads} thread(s): real-time factor {:.2}\n  frame {:.2} ms p50, {:.2} ms p99 (60 Hz frame: 16.7 ms)\n  per-hit spike {:.2} ms p50, {:.2} ms p99 ({:.2} of a frame)\n  physics {:.2} ms per actor per simulated second; reacting {:.0} % of the time\n  hits {}, repeat hits {}, decisions {} ({} failed), got up {}, back to base {}, NaN {}, explosions {}, dropped {:.2} s\n  pose hash {}",
+            report.actors,
+            report.seconds,
+            config.frame_hz,
+            report.real_time_factor,
+            report.frame_ms_p50,
+            report.frame_ms_p99,
+            report.hit_ms_p50,
+            report.hit_ms_p99,
+            report.hit_ms_p99 / (1000.0 / config.frame_hz as f64),
+            report.physics_ms_per_actor_s,
+            report.reacting_share * 100.0,
+            report.hits,
+            report.rehits,
+            report.decisions,
+            report.decision_failures,
+            report.got_up,
+            report.returned_to_base,
+            report.nan,
+            report.explosions,
+            report.dropped_s,
+            report.pose_hash
+        )
+    })
+}

@@ -1,0 +1,221 @@
+//! The crowd benchmark (offline driver of the runtime): many actors on one stage, random throws
+//! and pushes at a rate that keeps most of them reacting, stepped at a game's frame rate as
+//! fast as the machine allows; frame cost, per-hit spike, counts and a hash of every pose.
+
+use crate::character::Body;
+use crate::hash::Fnv1a;
+use crate::library::BaseKind;
+use crate::physics::Ball;
+use crate::physics::simulate::EXPLOSION_SPEED;
+use crate::runtime::{ActorSpec, EventKind, Reactor, RuntimeError, Stage};
+use crate::training::evaluate::quantile;
+use glam::Vec3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the crowd run does.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct CrowdConfig {
+    pub actors: usize,
+    /// Simulated seconds.
+    pub seconds: f32,
+    pub seed: u64,
+    /// Hits (throws and pushes) per actor per second.
+    pub hit_rate: f32,
+    /// The game's frame rate, Hz.
+    pub frame_hz: f32,
+    /// Share of hits that are pushes (the rest are thrown balls).
+    pub push_share: f32,
+    /// Distance between neighbouring actors' starting points, m.
+    pub spacing: f32,
+}
+
+/// Default hit rate per actor, 1/s: with reactions of 2–4 s, most actors are reacting and many
+/// are hit again mid-reaction.
+pub const DEFAULT_HIT_RATE: f32 = 0.6;
+/// Default frame rate, Hz.
+pub const DEFAULT_FRAME_HZ: f32 = 60.0;
+/// Default share of pushes among hits.
+pub const DEFAULT_PUSH_SHARE: f32 = 0.25;
+/// Default spacing, m.
+pub const DEFAULT_SPACING: f32 = 5.0;
+/// Push impulses drawn, N·s (a punch or a shove: the trunk bodies weigh 5–12 kg).
+pub const PUSH_IMPULSE_NS: std::ops::Range<f32> = 15.0..45.0;
+/// The bodies pushes land on.
+pub const PUSH_BODIES: [Body; 3] = [Body::Pelvis, Body::Stomach, Body::Chest];
+/// Ball speeds drawn, m/s.
+pub const BALL_SPEED: std::ops::Range<f32> = 6.0..11.0;
+/// Ball masses drawn, kg.
+pub const BALL_MASS: std::ops::Range<f32> = 3.0..7.0;
+
+impl Default for CrowdConfig {
+    fn default() -> Self {
+        CrowdConfig {
+            actors: 100,
+            seconds: 10.0,
+            seed: 0,
+            hit_rate: DEFAULT_HIT_RATE,
+            frame_hz: DEFAULT_FRAME_HZ,
+            push_share: DEFAULT_PUSH_SHARE,
+            spacing: DEFAULT_SPACING,
+        }
+    }
+}
+
+/// What the crowd run measured.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct CrowdReport {
+    pub actors: usize,
+    pub seconds: f32,
+    /// Frames stepped.
+    pub frames: u64,
+    /// Physics steps.
+    pub steps: u64,
+    pub hits: u64,
+    pub rehits: u64,
+    pub decisions: u64,
+    pub decision_failures: u64,
+    pub got_up: u64,
+    pub returned_to_base: u64,
+    /// Actors that ever had a non-finite body.
+    pub nan: usize,
+    /// Actors that ever had a body faster than [`EXPLOSION_SPEED`].
+    pub explosions: usize,
+    /// Simulated seconds per wall-clock second.
+    pub real_time_factor: f64,
+    pub frame_ms_p50: f64,
+    pub frame_ms_p99: f64,
+    /// One decision (features + classify + look-ahead simulation + align), ms.
+    pub hit_ms_p50: f64,
+    pub hit_ms_p99: f64,
+    /// Stepping cost without the decisions, per actor per simulated second, ms.
+    pub physics_ms_per_actor_s: f64,
+    /// Share of actor-frames spent reacting (not on the base motion).
+    pub reacting_share: f64,
+    /// Simulated time the substep cap dropped, s.
+    pub dropped_s: f64,
+    /// FNV-1a over every actor's pose bits every frame.
+    pub pose_hash: String,
+}
+
+/// Runs the crowd on `reactor`, calling `progress` after each frame.
+pub fn crowd(
+    reactor: Arc<Reactor>,
+    config: &CrowdConfig,
+    progress: &dyn Fn(),
+) -> Result<CrowdReport, RuntimeError> {
+    let mut stage = Stage::new(reactor);
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let side = (config.actors as f32).sqrt().ceil().max(1.0) as usize;
+    let mut ids = Vec::with_capacity(config.actors);
+    for k in 0..config.actors {
+        let (row, col) = (k / side, k % side);
+        let base = if k % 2 == 0 {
+            BaseKind::Walk
+        } else {
+            BaseKind::Idle
+        };
+        let duration = stage
+            .reactor()
+            .clip(crate::runtime::MotionRef::Base(stage.reactor().base_index(base)?))
+            .duration();
+        ids.push(stage.add_actor(&ActorSpec {
+            base,
+            position: Vec3::new(col as f32, 0.0, row as f32) * config.spacing,
+            heading: rng.random_range(-std::f32::consts::PI..std::f32::consts::PI),
+            phase: rng.random_range(0.0..duration * 0.9),
+        })?);
+    }
+    let frames = (config.seconds * config.frame_hz).round() as u64;
+    let dt = 1.0 / config.frame_hz;
+    let p_hit = (config.hit_rate * dt).clamp(0.0, 1.0);
+    let targets = [
+        Body::Chest,
+        Body::Head,
+        Body::Stomach,
+        Body::Pelvis,
+        Body::UpperArmL,
+        Body::UpperArmR,
+    ];
+    let mut hash = Fnv1a::default();
+    let mut frame_ms = Vec::with_capacity(frames as usize);
+    let mut hit_ms = Vec::new();
+    let mut nan = vec![false; config.actors];
+    let mut exploded = vec![false; config.actors];
+    let mut reacting = 0u64;
+    let start = Instant::now();
+    for _ in 0..frames {
+        let t = Instant::now();
+        for &id in &ids {
+            if rng.random::<f32>() >= p_hit {
+                continue;
+            }
+            if rng.random::<f32>() < config.push_share {
+                let body = PUSH_BODIES[rng.random_range(0..PUSH_BODIES.len())];
+                let a = stage.actor(id)?;
+                let point = a.bodies()[body.index()].position;
+                let angle = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+                let impulse = Vec3::new(angle.sin(), 0.1, angle.cos())
+                    * rng.random_range(PUSH_IMPULSE_NS);
+                stage.push(id, body, point, impulse)?;
+            } else {
+                let ball = Ball {
+                    mass: rng.random_range(BALL_MASS),
+                    speed: rng.random_range(BALL_SPEED),
+                    launch_azimuth: rng.random_range(-180.0..180.0),
+                    launch_height: rng.random_range(0.8..1.8),
+                    target: targets[rng.random_range(0..targets.len())],
+                    ..Ball::default()
+                };
+                stage.throw_at(id, &ball)?;
+            }
+        }
+        stage.step(dt)?;
+        frame_ms.push(t.elapsed().as_secs_f64() * 1000.0);
+        for e in stage.events() {
+            if std::env::var("RECOIL_DEBUG").is_ok() && (e.actor.0 == 1 || e.actor.0 == 2 || e.actor.0 == 6) { eprintln!("DEBUG ev {:.3} {} {:?}", e.time, e.actor.0, e.kind); }
+            if let EventKind::Decided { spike_ms, .. } = e.kind {
+                hit_ms.push(spike_ms as f64);
+            }
+        }
+        for (k, a) in stage.actors().iter().enumerate() {
+            let (finite, calm) = stage.body_health(a, EXPLOSION_SPEED);
+            nan[k] |= !finite;
+            if !calm && !exploded[k] { eprintln!("DEBUG explode actor {} state {:?} t {:.3} playing {:?} {:?}", a.id().0, a.state(), stage.time(), a.playing(), a.bodies()[0].position); }
+            exploded[k] |= !calm;
+            reacting += u64::from(a.state() != crate::runtime::ActorState::Mocap);
+        }
+        hash.write(&stage.pose_hash().to_le_bytes());
+        progress();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let s = *stage.stats();
+    let decisions_ms: f64 = hit_ms.iter().sum();
+    let actor_s = (config.actors as f64 * config.seconds as f64).max(1e-9);
+    Ok(CrowdReport {
+        actors: config.actors,
+        seconds: config.seconds,
+        frames,
+        steps: s.steps,
+        hits: s.hits,
+        rehits: s.rehits,
+        decisions: s.decisions,
+        decision_failures: s.decision_failures,
+        got_up: s.got_up,
+        returned_to_base: s.returned_to_base,
+        nan: nan.iter().filter(|x| **x).count(),
+        explosions: exploded.iter().filter(|x| **x).count(),
+        real_time_factor: config.seconds as f64 / wall.max(1e-9),
+        frame_ms_p50: quantile(&frame_ms, 0.5),
+        frame_ms_p99: quantile(&frame_ms, 0.99),
+        hit_ms_p50: quantile(&hit_ms, 0.5),
+        hit_ms_p99: quantile(&hit_ms, 0.99),
+        physics_ms_per_actor_s: (wall * 1000.0 - decisions_ms).max(0.0) / actor_s,
+        reacting_share: reacting as f64 / (frames as f64 * config.actors as f64).max(1.0),
+        dropped_s: s.dropped_s,
+        pose_hash: format!("{:016x}", hash.finish()),
+    })
+}
