@@ -553,11 +553,9 @@ impl Actor {
         };
         let fps = reactor.fps();
         let c = &reactor.library.character;
-        self.previous = self.transforms;
-        self.transforms = self.ragdoll.transforms(state);
-        let simulated = pose_from_transforms(&self.transforms);
+        let simulated = pose_from_transforms(&self.ragdoll.transforms(state));
         let since = (now - contact) as f32;
-        self.pose = match plan {
+        let pose = match plan {
             Some(Plan {
                 entry,
                 fs,
@@ -576,6 +574,8 @@ impl Actor {
             }
             _ => simulated,
         };
+        // The bodies reported are the output's (during the blend, not the simulation's).
+        self.set_pose(c, pose);
         if plan.is_some() {
             return false;
         }

@@ -664,10 +664,17 @@ impl Stage {
                     let (x, y) = (&self.actors[ia], &self.actors[ib]);
                     let (kx, ky) = (!x.is_dynamic(), !y.is_dynamic());
                     let (hit_x, hit_y) = if kx && ky {
-                        let (sx, sy) = (x.is_striker(), y.is_striker());
-                        (!sx || sy, !sy || sx)
+                        // Two characters playing motion touch only when one strikes: the hit
+                        // starts from its upper body (a step that brushes a foot is not one).
+                        let (sx, sy) = (
+                            x.is_striker() && !is_leg(ba),
+                            y.is_striker() && !is_leg(bb),
+                        );
+                        (sy && !x.is_striker(), sx && !y.is_striker())
                     } else {
-                        (kx && impulse > threshold, ky && impulse > threshold)
+                        // A striking character pushing a simulated one is the hit, not hit.
+                        let hard = impulse > threshold;
+                        (kx && hard && !x.is_striker(), ky && hard && !y.is_striker())
                     };
                     if hit_x {
                         self.hits.push((ia, ba, b as u64));
@@ -812,6 +819,14 @@ impl Stage {
         }
         (finite, calm)
     }
+}
+
+/// Thighs, shins and feet.
+fn is_leg(b: Body) -> bool {
+    matches!(
+        b,
+        Body::ThighL | Body::ThighR | Body::ShinL | Body::ShinR | Body::FootL | Body::FootR
+    )
 }
 
 /// The striker `key` still touches actor `i`: its cooldown restarts.

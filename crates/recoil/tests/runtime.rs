@@ -1,0 +1,372 @@
+//! The runtime: actors on one stage react to hits and get back to their base motion; repeat
+//! hits, get-ups, opponents; determinism (reruns, snapshots, thread counts); bad input.
+
+use glam::Vec3;
+use recoil::library::BaseKind;
+use recoil::physics::{Ball, Opponent};
+use recoil::runtime::{
+    ActorId, ActorSpec, ActorState, EventKind, Reactor, RuntimeError, Stage, Throw,
+};
+use recoil::{Body, Library};
+use std::sync::{Arc, OnceLock};
+
+fn reactor() -> Arc<Reactor> {
+    static R: OnceLock<Arc<Reactor>> = OnceLock::new();
+    R.get_or_init(|| {
+        Arc::new(Reactor::with_default_model(Library::embedded().expect("library")).expect("reactor"))
+    })
+    .clone()
+}
+
+const FRAME: f32 = 1.0 / 60.0;
+
+/// The events of one actor over `seconds` of 60 Hz frames, and the largest distance any body
+/// moved between two frames (m).
+fn run(stage: &mut Stage, actor: ActorId, seconds: f32) -> (Vec<EventKind>, f32) {
+    let mut events = Vec::new();
+    let mut jump = 0.0f32;
+    let mut last = *stage.actor(actor).expect("actor").bodies();
+    for _ in 0..(seconds / FRAME).round() as usize {
+        stage.step(FRAME).expect("step");
+        events.extend(
+            stage
+                .events()
+                .iter()
+                .filter(|e| e.actor == actor)
+                .map(|e| e.kind),
+        );
+        let now = *stage.actor(actor).expect("actor").bodies();
+        for (a, b) in last.iter().zip(&now) {
+            jump = jump.max(a.position.distance(b.position));
+        }
+        last = now;
+    }
+    (events, jump)
+}
+
+fn position(events: &[EventKind], wanted: impl Fn(&EventKind) -> bool) -> Option<usize> {
+    events.iter().position(wanted)
+}
+
+/// Largest distance a body may move between two 60 Hz frames without a teleport, m (the
+/// fastest reactions move a body ≈ 6 m/s: 10 cm a frame).
+const MAX_FRAME_JUMP_M: f32 = 0.25;
+
+#[test]
+fn a_hit_walker_reacts_through_every_stage_and_walks_on() {
+    let mut stage = Stage::new(reactor());
+    let a = stage.add_actor(&ActorSpec::default()).unwrap();
+    stage.throw_at(a, &Ball::default()).unwrap();
+    let (events, jump) = run(&mut stage, a, 6.0);
+    let order = [
+        position(&events, |e| matches!(e, EventKind::Contact { rehit: false, .. })),
+        position(&events, |e| matches!(e, EventKind::Decided { .. })),
+        position(&events, |e| matches!(e, EventKind::BlendStarted)),
+        position(&events, |e| matches!(e, EventKind::ClipStarted)),
+        position(&events, |e| matches!(e, EventKind::Recovering { .. })),
+        position(&events, |e| matches!(e, EventKind::BackToBase)),
+    ];
+    assert!(order.iter().all(Option::is_some), "{events:?}");
+    assert!(order.windows(2).all(|w| w[0] < w[1]), "{events:?}");
+    assert_eq!(stage.actor(a).unwrap().state(), ActorState::Mocap);
+    assert!(jump < MAX_FRAME_JUMP_M, "a body jumped {jump} m in one frame");
+    let decision = stage.actor(a).unwrap().decision().expect("decided");
+    assert!(decision.fs >= 6.0 - 1e-3, "fs {} before the decision", decision.fs);
+    assert!(decision.timings.total > 0.0);
+}
+
+#[test]
+fn a_heavy_hit_from_behind_falls_gets_up_and_walks_on() {
+    let mut stage = Stage::new(reactor());
+    let a = stage
+        .add_actor(&ActorSpec {
+            phase: 0.3,
+            ..ActorSpec::default()
+        })
+        .unwrap();
+    let ball = Ball {
+        mass: 20.0,
+        speed: 9.0,
+        launch_azimuth: 180.0,
+        ..Ball::default()
+    };
+    stage.throw_at(a, &ball).unwrap();
+    let (events, jump) = run(&mut stage, a, 7.0);
+    let getup = position(&events, |e| matches!(e, EventKind::Recovering { getup: true }));
+    let started = position(&events, |e| matches!(e, EventKind::GetUpStarted));
+    let up = position(&events, |e| matches!(e, EventKind::GotUp));
+    let back = position(&events, |e| matches!(e, EventKind::BackToBase));
+    assert!(getup < started && started < up && up < back, "{events:?}");
+    assert!(getup.is_some());
+    assert_eq!(stage.stats().got_up, 1);
+    assert!(jump < MAX_FRAME_JUMP_M, "a body jumped {jump} m in one frame");
+    // Standing and walking again: the pelvis is up and moving.
+    let p0 = stage.actor(a).unwrap().pose().root_position;
+    run(&mut stage, a, 0.5);
+    let p1 = stage.actor(a).unwrap().pose().root_position;
+    assert!(p1.y > 0.8, "pelvis at {} m", p1.y);
+    assert!(p0.distance(p1) > 0.3, "not walking: {} m in 0.5 s", p0.distance(p1));
+}
+
+#[test]
+fn a_repeat_hit_restarts_the_reaction_from_the_current_motion() {
+    let mut stage = Stage::new(reactor());
+    let a = stage.add_actor(&ActorSpec::default()).unwrap();
+    stage.throw_at(a, &Ball::default()).unwrap();
+    let (first, _) = run(&mut stage, a, 1.0);
+    assert!(position(&first, |e| matches!(e, EventKind::Decided { .. })).is_some());
+    assert_ne!(stage.actor(a).unwrap().state(), ActorState::Mocap);
+    let side = Ball {
+        launch_azimuth: 90.0,
+        mass: 6.0,
+        ..Ball::default()
+    };
+    stage.throw_at(a, &side).unwrap();
+    let (events, jump) = run(&mut stage, a, 5.0);
+    assert!(
+        position(&events, |e| matches!(e, EventKind::Contact { rehit: true, .. })).is_some(),
+        "{events:?}"
+    );
+    assert!(stage.stats().rehits >= 1);
+    assert!(stage.stats().decisions >= 2);
+    assert!(position(&events, |e| matches!(e, EventKind::BackToBase)).is_some());
+    assert!(jump < MAX_FRAME_JUMP_M, "a body jumped {jump} m in one frame");
+}
+
+#[test]
+fn an_opponents_punch_hits_and_the_opponent_idles_after() {
+    let mut stage = Stage::new(reactor());
+    let a = stage
+        .add_actor(&ActorSpec {
+            base: BaseKind::Idle,
+            ..ActorSpec::default()
+        })
+        .unwrap();
+    let o = stage.add_opponent(a, &Opponent::default()).unwrap();
+    assert!(stage.actor(o).unwrap().is_striker());
+    let mut target_events = Vec::new();
+    let mut opponent_hit = false;
+    for _ in 0..(5.0 / FRAME) as usize {
+        stage.step(FRAME).unwrap();
+        for e in stage.events() {
+            if e.actor == a {
+                target_events.push(e.kind);
+            } else if matches!(e.kind, EventKind::Contact { .. }) {
+                opponent_hit = true;
+            }
+        }
+    }
+    let contact = target_events
+        .iter()
+        .find_map(|e| match e {
+            EventKind::Contact { body, .. } => Some(*body),
+            _ => None,
+        })
+        .expect("the punch lands");
+    assert!(
+        matches!(contact, Body::Chest | Body::Stomach | Body::Head | Body::UpperArmL | Body::UpperArmR),
+        "{contact:?}"
+    );
+    assert!(!opponent_hit, "the opponent reacted to its own punch");
+    assert!(!stage.actor(o).unwrap().is_striker());
+    assert!(position(&target_events, |e| matches!(e, EventKind::BackToBase)).is_some());
+}
+
+/// A small busy stage: three actors, balls and a push at fixed frames.
+fn busy_stage() -> (Stage, Vec<ActorId>) {
+    let mut stage = Stage::new(reactor());
+    let ids: Vec<ActorId> = (0..3)
+        .map(|k| {
+            stage
+                .add_actor(&ActorSpec {
+                    base: if k == 1 { BaseKind::Idle } else { BaseKind::Walk },
+                    position: Vec3::new(k as f32 * 3.0, 0.0, 0.0),
+                    heading: k as f32,
+                    phase: 0.2 * k as f32,
+                })
+                .unwrap()
+        })
+        .collect();
+    (stage, ids)
+}
+
+fn busy_frame(stage: &mut Stage, ids: &[ActorId], frame: usize) -> u64 {
+    match frame {
+        5 => drop(stage.throw_at(ids[0], &Ball::default()).unwrap()),
+        12 => drop(stage.throw_at(ids[1], &Ball::default()).unwrap()),
+        20 => stage
+            .push(ids[2], Body::Chest, stage.actor(ids[2]).unwrap().bodies()[2].position, Vec3::new(30.0, 0.0, 0.0))
+            .unwrap(),
+        40 => drop(stage.throw_at(ids[0], &Ball { launch_azimuth: 120.0, ..Ball::default() }).unwrap()),
+        _ => {}
+    }
+    stage.step(FRAME).unwrap();
+    stage.pose_hash()
+}
+
+#[test]
+fn the_same_inputs_give_the_same_bits_and_a_snapshot_replays_them() {
+    let (mut a, ids) = busy_stage();
+    let (mut b, _) = busy_stage();
+    let mut snapshot = None;
+    let mut after = Vec::new();
+    for f in 0..120 {
+        let ha = busy_frame(&mut a, &ids, f);
+        assert_eq!(ha, busy_frame(&mut b, &ids, f), "frame {f}");
+        if f == 30 {
+            snapshot = Some(a.snapshot());
+        }
+        if f > 30 {
+            after.push(ha);
+        }
+    }
+    let mut replay = snapshot.unwrap();
+    for (k, f) in (31..120).enumerate() {
+        assert_eq!(busy_frame(&mut replay, &ids, f), after[k], "replayed frame {f}");
+    }
+    assert!(a.stats().decisions >= 3);
+}
+
+#[test]
+fn thread_counts_do_not_change_the_bits() {
+    let hash_with = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let (mut s, ids) = busy_stage();
+            // Two hits in the same frame: their look-aheads and decisions run side by side.
+            s.throw_at(ids[1], &Ball::default()).unwrap();
+            (0..90).fold(0u64, |h, f| h.rotate_left(5) ^ busy_frame(&mut s, &ids, f))
+        })
+    };
+    assert_eq!(hash_with(1), hash_with(2));
+}
+
+#[test]
+fn bad_input_is_a_typed_error_and_leaves_the_stage_untouched() {
+    let (mut stage, ids) = busy_stage();
+    for f in 0..10 {
+        busy_frame(&mut stage, &ids, f);
+    }
+    let (hash, time, actors) = (stage.pose_hash(), stage.time(), stage.actors().len());
+    for dt in [f32::NAN, f32::INFINITY, -1.0, 0.0, 1e9] {
+        assert!(matches!(stage.step(dt), Err(RuntimeError::Input(_))), "dt {dt}");
+    }
+    let ok = Throw {
+        position: Vec3::new(0.0, 1.0, 4.0),
+        velocity: Vec3::new(0.0, 0.0, -8.0),
+        mass: 5.0,
+        radius: 0.11,
+    };
+    let bad = [
+        Throw { position: Vec3::NAN, ..ok },
+        Throw { position: Vec3::splat(1e9), ..ok },
+        Throw { velocity: Vec3::new(f32::INFINITY, 0.0, 0.0), ..ok },
+        Throw { velocity: Vec3::new(1e5, 0.0, 0.0), ..ok },
+        Throw { mass: 0.0, ..ok },
+        Throw { mass: f32::NAN, ..ok },
+        Throw { mass: 1e6, ..ok },
+        Throw { radius: -1.0, ..ok },
+    ];
+    for t in bad {
+        assert!(matches!(stage.throw(&t), Err(RuntimeError::Input(_))), "{t:?}");
+    }
+    let p = Vec3::new(0.0, 1.0, 0.0);
+    for (point, impulse) in [
+        (Vec3::NAN, Vec3::X),
+        (p, Vec3::NAN),
+        (p, Vec3::new(1e7, 0.0, 0.0)),
+    ] {
+        assert!(matches!(stage.push(ids[0], Body::Chest, point, impulse), Err(RuntimeError::Input(_))));
+    }
+    assert!(stage.throw_at(ids[0], &Ball { speed: f32::NAN, ..Ball::default() }).is_err());
+    let ghost = ActorId(9999);
+    assert_eq!(stage.actor(ghost).err(), Some(RuntimeError::UnknownActor(9999)));
+    assert!(matches!(stage.push(ghost, Body::Chest, p, Vec3::X), Err(RuntimeError::UnknownActor(_))));
+    assert!(matches!(stage.remove_actor(ghost), Err(RuntimeError::UnknownActor(_))));
+    assert!(matches!(stage.throw_at(ghost, &Ball::default()), Err(RuntimeError::UnknownActor(_))));
+    assert!(matches!(stage.add_opponent(ghost, &Opponent::default()), Err(RuntimeError::UnknownActor(_))));
+    for spec in [
+        ActorSpec { position: Vec3::NAN, ..ActorSpec::default() },
+        ActorSpec { heading: f32::INFINITY, ..ActorSpec::default() },
+        ActorSpec { phase: -1.0, ..ActorSpec::default() },
+        ActorSpec { phase: 1e4, ..ActorSpec::default() },
+    ] {
+        assert!(matches!(stage.add_actor(&spec), Err(RuntimeError::Input(_))), "{spec:?}");
+    }
+    assert_eq!((stage.pose_hash(), stage.time(), stage.actors().len()), (hash, time, actors));
+}
+
+#[test]
+fn a_long_frame_is_split_and_capped_and_the_cap_is_reported() {
+    let (mut stage, _) = busy_stage();
+    let dt = stage.physics_dt();
+    let report = stage.step(1.0).unwrap();
+    let max = stage.reactor().config.max_substeps;
+    assert_eq!(report.substeps, max);
+    // What was stepped and what was dropped make up the frame, to within the step carried on.
+    let accounted = report.dropped_s + (max as f64) * dt as f64;
+    assert!(accounted <= 1.0 && accounted > 1.0 - dt as f64, "{report:?}");
+    // An uneven frame carries its remainder: 2.5 steps, then 1.5 + the carried half.
+    let (mut stage, _) = busy_stage();
+    let a = stage.step(2.5 * dt).unwrap().substeps;
+    let b = stage.step(1.5 * dt).unwrap().substeps;
+    assert_eq!((a, b), (2, 2));
+}
+
+#[test]
+fn removing_an_actor_mid_reaction_is_fine() {
+    let (mut stage, ids) = busy_stage();
+    let mut f = 0;
+    while !stage.actor(ids[0]).unwrap().is_dynamic() {
+        busy_frame(&mut stage, &ids, f);
+        f += 1;
+        assert!(f < 120, "the ball never hit");
+    }
+    stage.remove_actor(ids[0]).unwrap();
+    for _ in 0..60 {
+        stage.step(FRAME).unwrap();
+    }
+    assert_eq!(stage.actors().len(), 2);
+    assert!(stage.actor(ids[0]).is_err());
+}
+
+#[test]
+fn a_ball_that_never_arrives_is_removed_after_its_lifetime() {
+    let mut stage = Stage::new(reactor());
+    stage
+        .throw(&Throw {
+            position: Vec3::new(50.0, 1.0, 50.0),
+            velocity: Vec3::new(0.0, 3.0, 0.0),
+            mass: 5.0,
+            radius: 0.11,
+        })
+        .unwrap();
+    let lifetime = stage.reactor().config.ball_lifetime_s;
+    for _ in 0..((lifetime + 0.2) / FRAME) as usize {
+        stage.step(FRAME).unwrap();
+    }
+    assert_eq!(stage.balls().count(), 0);
+    assert_eq!(stage.stats().balls_removed, 1);
+}
+
+#[test]
+fn ten_thousand_actors_are_refused_not_an_out_of_memory_crash() {
+    let mut stage = Stage::new(reactor());
+    let max = stage.reactor().config.max_actors;
+    let mut refused = None;
+    for k in 0..10_000 {
+        let spec = ActorSpec {
+            position: Vec3::new((k % 100) as f32 * 2.0, 0.0, (k / 100) as f32 * 2.0),
+            ..ActorSpec::default()
+        };
+        if let Err(e) = stage.add_actor(&spec) {
+            refused = Some((k, e));
+            break;
+        }
+    }
+    assert_eq!(refused, Some((max, RuntimeError::TooManyActors(max))));
+    stage.step(FRAME).unwrap();
+}
