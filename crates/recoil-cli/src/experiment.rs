@@ -7,7 +7,7 @@ use recoil::response::classify::Classifier;
 use recoil::response::classify::forest::{DEFAULT_TREES, RandomForest};
 use recoil::response::classify::knn::{DEFAULT_K, Knn};
 use recoil::response::features::FeatureSet;
-use recoil::response::{Responder, ResponderConfig};
+use recoil::training::respond::Responder;
 use recoil::training::dataset::{Dataset, GenerateOptions, Shard, generate};
 use recoil::training::evaluate::{Evaluation, evaluate, examples, select_features};
 use serde_json::{Value, json};
@@ -25,7 +25,7 @@ const SEED_OPPONENT_TEST: u64 = 5;
 
 /// `recoil experiment select-features`.
 pub fn cmd_select(library: &Library, data: &Path, size: usize, json: bool) -> Result<()> {
-    let responder = Responder::new(library.clone(), ResponderConfig::default())?;
+    let responder = Responder::labeller(library.clone())?;
     let d = Dataset::load(data)?;
     d.check_compatible(&responder)?;
     let (x, y) = examples(&d);
@@ -136,7 +136,7 @@ pub fn cmd_accuracy(
     json: bool,
 ) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let responder = Responder::new(library.clone(), ResponderConfig::default())?;
+    let responder = Responder::labeller(library.clone())?;
     let idle_train = train.min(crate::experiment::IDLE_TRAIN_EXAMPLES);
     let opponent_test = test.min(crate::experiment::OPPONENT_TEST_EXAMPLES);
     let walk_train = dataset(

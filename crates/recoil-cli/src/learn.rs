@@ -4,7 +4,7 @@ use anyhow::{Context, Result, bail};
 use recoil::Library;
 use recoil::response::classify::svm::{SvmGrid, SvmModel};
 use recoil::response::features::FeatureSet;
-use recoil::response::{Responder, ResponderConfig};
+use recoil::training::respond::Responder;
 use recoil::training::dataset::{Dataset, GenerateOptions, Shard, generate, merge};
 use recoil::training::evaluate::{evaluate, examples};
 use recoil::training::scenario::ScenarioDistribution;
@@ -51,7 +51,7 @@ pub fn cmd_generate(
     json: bool,
 ) -> Result<()> {
     let shard = Shard::parse(shard).with_context(|| format!("--shard {shard:?} is not i/n"))?;
-    let responder = Responder::new(library.clone(), ResponderConfig::default())?;
+    let responder = Responder::labeller(library.clone())?;
     let options = GenerateOptions {
         count,
         seed,
@@ -117,7 +117,7 @@ pub fn cmd_info(file: &Path, json: bool) -> Result<()> {
 
 /// Loads the dataset `file` and checks it against the library.
 fn load_data(library: &Library, file: &Path) -> Result<(Responder, Dataset)> {
-    let responder = Responder::new(library.clone(), ResponderConfig::default())?;
+    let responder = Responder::labeller(library.clone())?;
     let d = Dataset::load(file)?;
     d.check_compatible(&responder)?;
     if d.hits().next().is_none() {
@@ -203,7 +203,7 @@ pub fn load_model(library: &Library, path: Option<&Path>) -> Result<SvmModel> {
         }
         None => recoil::response::classify::default_model()?,
     };
-    model.check_compatible(&ResponderConfig::default().features, &library.fingerprint())?;
+    model.check_compatible(&recoil::runtime::ReactorConfig::default().features, &library.fingerprint())?;
     Ok(model)
 }
 

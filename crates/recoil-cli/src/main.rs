@@ -341,13 +341,14 @@ impl ChoiceArgs {
 }
 
 impl Choice {
-    fn with<T>(&self, f: impl FnOnce(&dyn recoil::response::Selector) -> T) -> T {
+    /// An owned selector for a reactor.
+    fn selector(&self) -> Box<dyn recoil::response::Selector + Send> {
         match self {
-            Choice::All(a) => f(a),
-            Choice::Svm(m, k) => f(&recoil::response::classify::ClassifierSelector {
-                classifier: m.as_ref(),
-                top_k: *k,
-            }),
+            Choice::All(_) => Box::new(recoil::response::AllEntries),
+            Choice::Svm(m, k) => Box::new(recoil::runtime::DefaultSelector::with_model(
+                m.as_ref().clone(),
+                *k,
+            )),
         }
     }
 
@@ -742,13 +743,14 @@ fn cmd_respond(
     out: &Path,
     json: bool,
 ) -> Result<()> {
-    use recoil::response::{Responder, ResponderConfig};
-    let config = ResponderConfig {
+    use recoil::runtime::ReactorConfig;
+    use recoil::training::respond::Responder;
+    let config = ReactorConfig {
         with_exhaustive: true,
-        ..ResponderConfig::default()
+        ..ReactorConfig::default()
     };
-    let responder = Responder::new(library.clone(), config)?;
-    let response = choice.with(|s| responder.respond(scenario, s))?;
+    let responder = Responder::new(library.clone(), choice.selector(), config)?;
+    let response = responder.respond(scenario)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let fps = response.motion.fps();
     let all: Vec<recoil::Pose> = response
@@ -774,27 +776,38 @@ fn cmd_respond(
         .impact
         .map(|i| (i.body.name(), i.impulse_ns))
         .unwrap_or(("none", 0.0));
-    // Filmstrip: before, impact, simulation, blend, clip.
+    // Filmstrip: before, impact, simulation, blend, clip, recovery, back on the base motion;
+    // each panel labelled with the actor's state there.
     let b = response.before.len();
     let (blend_start, blend_end) = response.blend_frames;
     let last = whole.frame_count() - 1;
+    let state = |f: usize| response.states.get(f).copied();
+    let recovery = (b..=last)
+        .find(|&f| state(f) == Some(recoil::runtime::ActorState::Recovery))
+        .unwrap_or(last);
     let picks = [
-        (0, "before"),
-        (b / 2, "before"),
-        (b, "impact"),
-        (b + blend_start / 2, "simulation"),
-        (b + blend_start, "blend"),
-        (b + blend_end, "clip"),
-        (b + (blend_end + last - b) / 2, "clip"),
-        (last, "clip"),
+        0,
+        b / 2,
+        b,
+        b + blend_start / 2,
+        b + blend_start,
+        b + blend_end,
+        (b + blend_end + recovery) / 2,
+        recovery,
+        last,
     ];
     let panels: Vec<recoil::render::Panel> = picks
         .iter()
-        .map(|&(f, stage)| {
+        .map(|&f| {
             let f = f.min(last);
+            let name = if f == b {
+                "impact"
+            } else {
+                state(f).map_or("", |s| s.name())
+            };
             recoil::render::Panel {
                 pose: whole.poses()[f],
-                label: format!("{stage} {:.2} s", f as f32 / fps),
+                label: format!("{name} {:.2} s", f as f32 / fps),
                 props: response.striker.get(f).cloned().unwrap_or_default(),
             }
         })
@@ -885,8 +898,12 @@ fn cmd_bench(
     choice: &Choice,
     json: bool,
 ) -> Result<()> {
-    use recoil::response::{Responder, ResponderConfig};
-    let responder = Responder::new(library.clone(), ResponderConfig::default())?;
+    use recoil::training::respond::Responder;
+    let responder = Responder::new(
+        library.clone(),
+        choice.selector(),
+        recoil::runtime::ReactorConfig::default(),
+    )?;
     let bar = indicatif::ProgressBar::new(scenarios as u64);
     if json {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
@@ -894,13 +911,13 @@ fn cmd_bench(
     let mut rows = Vec::new();
     for i in 0..scenarios as u64 {
         let scenario = distribution.sample(library, seed, i);
-        if let Some(c) = choice.with(|s| responder.compare_searches(&scenario, s))? {
+        if let Some(c) = responder.compare_searches(&scenario)? {
             rows.push(c);
         }
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let summary = |rows: &[&recoil::response::SearchComparison]| {
+    let summary = |rows: &[&recoil::training::respond::SearchComparison]| {
         let ex: Vec<f64> = rows.iter().map(|r| r.exhaustive_ms).collect();
         let op: Vec<f64> = rows.iter().map(|r| r.optimised_ms).collect();
         let speedup: Vec<f64> = rows

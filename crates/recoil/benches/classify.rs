@@ -6,14 +6,14 @@ use recoil::Library;
 use recoil::response::classify::knn::{DEFAULT_K, Knn};
 use recoil::response::classify::{Classifier, default_model};
 use recoil::response::features::{FeatureLayout, FeatureSet};
-use recoil::response::{Responder, ResponderConfig};
+use recoil::training::respond::Responder;
 use recoil::training::scenario::ScenarioDistribution;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
     let lib = Library::embedded().expect("embedded library");
     let model = default_model().expect("shipped model");
-    let responder = Responder::new(lib.clone(), ResponderConfig::default()).expect("responder");
+    let responder = Responder::labeller(lib.clone()).expect("responder");
     let walk = ScenarioDistribution::named("walk").expect("named");
     // Feature vectors of a few real impacts.
     let rows: Vec<_> = (0..40)

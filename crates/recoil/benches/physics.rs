@@ -26,19 +26,9 @@ fn world_with(lib: &Library, count: usize) -> (World, Vec<Ragdoll>, Controller, 
         let mut shifted = pose;
         shifted.root_position += Vec3::X * SPACING * k as f32;
         let config = world.config.clone();
-        let ragdoll = insert_ragdoll(&mut world.state, c, &shifted, &config);
-        for (h, t) in ragdoll
-            .bodies
-            .iter()
-            .zip(recoil::motion::forward_kinematics(c, &shifted))
-        {
-            let body = &mut world.state.bodies[*h];
-            body.set_body_type(rapier3d::prelude::RigidBodyType::Dynamic, true);
-            body.set_position(
-                rapier3d::math::Pose::from_parts(t.position, t.rotation),
-                true,
-            );
-        }
+        let ragdoll = insert_ragdoll(&mut world.state, c, &shifted, &config, k as u32);
+        let transforms = recoil::motion::forward_kinematics(c, &shifted);
+        ragdoll.make_dynamic(&mut world.state, &transforms, &velocities);
         controller.drive(&mut world.state, &ragdoll, &pose, None);
         others.push(ragdoll);
     }

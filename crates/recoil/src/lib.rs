@@ -3,9 +3,10 @@
 //! An implementation of Zordan et al., "Interactive Dynamic Response for Games" (2007): the
 //! [character] model, [motion] data (poses, clips, forward kinematics, mirroring, BVH
 //! import/export and retargeting), the shipped reaction [library], the [physics] (ragdoll, PD
-//! servos, impacts), the [response] (features, classifier, time alignment, lookahead, blend:
-//! the [`response::Responder`] a game calls), offline [training] (scenario distributions,
-//! labelled datasets, evaluation), and pictures ([render]ed filmstrips, [plots]).
+//! servos, impacts), the [response] (features, classifier, time alignment, lookahead, blend),
+//! the [runtime] a game calls every frame (a stage of actors, their reactions, recovery),
+//! offline [training] (scenarios played on the runtime, scenario distributions, labelled
+//! datasets, evaluation, the crowd benchmark), and pictures ([render]ed filmstrips, [plots]).
 //!
 //! ## Example
 //! ```
@@ -23,28 +24,30 @@
 //! # Ok::<(), recoil::Error>(())
 //! ```
 //!
-//! ## A hit reaction
+//! ## A hit reaction, in a game loop
 //! ```
+//! use std::sync::Arc;
 //! use recoil::Library;
-//! use recoil::library::BaseKind;
-//! use recoil::physics::{Ball, Impact};
-//! use recoil::physics::simulate::Scenario;
-//! use recoil::response::classify::{ClassifierSelector, default_model};
-//! use recoil::response::{Responder, ResponderConfig};
+//! use recoil::physics::Ball;
+//! use recoil::runtime::{ActorSpec, EventKind, Reactor, Stage};
 //!
 //! // Once: the library's clips are precomputed, the shipped SVM loaded.
-//! let responder = Responder::new(Library::embedded()?, ResponderConfig::default())?;
-//! let model = default_model()?;
-//! let selector = ClassifierSelector { classifier: &model, top_k: 1 };
-//! // Per hit: a 5 kg ball at 8 m/s thrown at the walking character's chest.
-//! let scenario = Scenario { base: BaseKind::Walk, phase: 0.3, impact: Impact::Ball(Ball::default()) };
-//! let response = responder.respond(&scenario, &selector)?;
-//! let reaction = response.reaction.expect("the default ball hits");
-//! // The motion from contact on (simulation, blend, clip) at the clip rate, and the choice.
-//! assert!(response.motion.frame_count() > 30);
-//! println!("{} (mirrored: {}) at fs {}, fm {}", reaction.name, reaction.mirrored, reaction.fs, reaction.fm);
-//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! let reactor = Arc::new(Reactor::with_default_model(Library::embedded()?)?);
+//! // A stage: one physics world; a walking character on it.
+//! let mut stage = Stage::new(reactor);
+//! let walker = stage.add_actor(&ActorSpec::default())?;
+//! // A 5 kg ball at 8 m/s thrown at its chest; then the game's frames.
+//! stage.throw_at(walker, &Ball::default())?;
+//! let mut decided = false;
+//! for _ in 0..90 {
+//!     stage.step(1.0 / 60.0)?;
+//!     decided |= stage.events().iter().any(|e| matches!(e.kind, EventKind::Decided { .. }));
+//!     let _pose = stage.actor(walker)?.pose(); // what the renderer draws
+//! }
+//! assert!(decided);
+//! # Ok::<(), recoil::Error>(())
 //! ```
+//! The program to copy is `examples/game_loop.rs` (`cargo run --release --example game_loop`).
 //!
 //! ## Conventions
 //! Every module follows these and links here instead of restating them.

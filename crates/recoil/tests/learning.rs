@@ -6,9 +6,9 @@ use recoil::Library;
 use recoil::response::classify::forest::RandomForest;
 use recoil::response::classify::knn::Knn;
 use recoil::response::classify::svm::{SvmGrid, SvmModel, SvmParams};
-use recoil::response::classify::{Classifier, ClassifierSelector, ClassifyError, default_model};
+use recoil::response::classify::{Classifier, ClassifyError, default_model};
 use recoil::response::features::{FeatureLayout, FeatureSet, SMALL_FEATURES};
-use recoil::response::{Responder, ResponderConfig};
+use recoil::training::respond::Responder;
 use recoil::training::dataset::{Dataset, DatasetError, GenerateOptions, Shard, generate, merge};
 use recoil::training::scenario::ScenarioDistribution;
 use std::path::PathBuf;
@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 fn responder() -> &'static Responder {
     static R: OnceLock<Responder> = OnceLock::new();
     R.get_or_init(|| {
-        Responder::new(Library::embedded().unwrap(), ResponderConfig::default()).unwrap()
+        Responder::labeller(Library::embedded().unwrap()).unwrap()
     })
 }
 
@@ -69,7 +69,7 @@ fn the_layout_names_every_term_and_the_small_vector_is_twenty_distinct_terms() {
 
 #[test]
 fn scenario_sampling_is_a_pure_function_of_seed_and_index() {
-    let lib = &responder().library;
+    let lib = responder().library();
     let d = ScenarioDistribution::named("walk").unwrap();
     assert_eq!(d.sample(lib, 3, 17), d.sample(lib, 3, 17));
     assert_ne!(d.sample(lib, 3, 17), d.sample(lib, 3, 18));
@@ -94,7 +94,7 @@ fn generation_is_deterministic_and_rows_hold_features_and_every_entry() {
     );
     let d = Dataset::load(path).unwrap();
     assert_eq!(d.rows.len(), 6);
-    let entries = responder().library.entries.len();
+    let entries = responder().library().entries.len();
     let layout = FeatureLayout::default();
     assert!(d.hits().count() >= 4, "most walk impacts hit");
     for (_, h) in d.hits() {
@@ -357,20 +357,22 @@ fn the_baselines_learn_separable_classes() {
 
 #[test]
 fn the_shipped_model_fits_the_embedded_library_and_drives_the_pipeline() {
-    let r = responder();
     let model = default_model().unwrap();
+    let lib = responder().library().clone();
     model
-        .check_compatible(&r.config.features, &r.library.fingerprint())
+        .check_compatible(&recoil::runtime::ReactorConfig::default().features, &lib.fingerprint())
         .unwrap();
     assert!(model.header.examples >= 5500);
-    let selector = ClassifierSelector {
-        classifier: &model,
-        top_k: 1,
-    };
     let scenario = ScenarioDistribution::named("walk")
         .unwrap()
-        .sample(&r.library, 0, 1);
-    let response = r.respond(&scenario, &selector).unwrap();
+        .sample(&lib, 0, 1);
+    let r = Responder::new(
+        lib,
+        Box::new(recoil::runtime::DefaultSelector::with_model(model, 1)),
+        recoil::runtime::ReactorConfig::default(),
+    )
+    .unwrap();
+    let response = r.respond(&scenario).unwrap();
     let reaction = response.reaction.expect("the ball hits");
     assert!(!reaction.votes.is_empty());
     assert_eq!(

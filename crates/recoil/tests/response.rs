@@ -5,7 +5,9 @@ use recoil::library::BaseKind;
 use recoil::physics::Ball;
 use recoil::physics::simulate::{Impact, Scenario};
 use recoil::response::blend::ease_in_out;
-use recoil::response::{AllEntries, Responder, ResponderConfig};
+use recoil::response::AllEntries;
+use recoil::runtime::ReactorConfig;
+use recoil::training::respond::Responder;
 
 fn max_step(poses: &[recoil::Pose]) -> f32 {
     poses
@@ -29,8 +31,12 @@ fn ease_in_out_runs_from_zero_to_one_smoothly() {
 
 #[test]
 fn responses_are_continuous_through_the_blend() {
-    let responder =
-        Responder::new(Library::embedded().unwrap(), ResponderConfig::default()).unwrap();
+    let responder = Responder::new(
+        Library::embedded().unwrap(),
+        Box::new(AllEntries),
+        ReactorConfig::default(),
+    )
+    .unwrap();
     for (base, phase, ball) in [
         (BaseKind::Walk, 0.3, Ball::default()),
         (
@@ -58,12 +64,10 @@ fn responses_are_continuous_through_the_blend() {
                     base,
                     phase,
                     impact: Impact::Ball(ball),
-                },
-                &AllEntries,
-            )
+                })
             .unwrap();
         let reaction = r.reaction.as_ref().expect("a reaction");
-        let clip = &responder.library.entries[reaction.entry].clip;
+        let clip = &responder.library().entries[reaction.entry].clip;
         let (a, b) = r.blend_frames;
         let poses = r.motion.poses();
         // No jump at the junctions larger than the clip's own largest frame-to-frame change
@@ -83,8 +87,12 @@ fn responses_are_continuous_through_the_blend() {
 
 #[test]
 fn a_miss_gets_no_reaction() {
-    let responder =
-        Responder::new(Library::embedded().unwrap(), ResponderConfig::default()).unwrap();
+    let responder = Responder::new(
+        Library::embedded().unwrap(),
+        Box::new(AllEntries),
+        ReactorConfig::default(),
+    )
+    .unwrap();
     let ball = Ball {
         speed: 0.5,
         launch_distance: 20.0,
@@ -97,9 +105,11 @@ fn a_miss_gets_no_reaction() {
                 base: BaseKind::Walk,
                 phase: 0.3,
                 impact: Impact::Ball(ball),
-            },
-            &AllEntries,
-        )
+            })
         .unwrap();
     assert!(r.reaction.is_none() && r.impact.is_none());
+    // The walk goes on: the root keeps moving, no freeze and no jump.
+    let roots: Vec<_> = r.before.iter().map(|p| p.root_position).collect();
+    let steps: Vec<f32> = roots.windows(2).map(|w| w[0].distance(w[1])).collect();
+    assert!(steps.iter().all(|d| *d > 0.01 && *d < 0.1), "{steps:?}");
 }

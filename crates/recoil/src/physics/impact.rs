@@ -301,11 +301,20 @@ pub fn ball_contact(world: &World, ball: &BallHandle) -> (f32, Option<Body>) {
 /// Total contact impulse (N·s) between `strikers` and the ragdoll in the last step, and the
 /// ragdoll body with the largest share.
 pub fn strike_contact(world: &World, strikers: &[ColliderHandle]) -> (f32, Option<Body>) {
+    strike_contact_in(&world.state, &world.ragdoll.colliders, strikers)
+}
+
+/// [`strike_contact`] for any ragdoll's `colliders` in a world state.
+pub fn strike_contact_in(
+    state: &WorldState,
+    colliders: &[ColliderHandle],
+    strikers: &[ColliderHandle],
+) -> (f32, Option<Body>) {
     let mut total = 0.0;
     let mut best = (0.0f32, None);
     for striker in strikers {
-        for (i, body) in world.ragdoll.colliders.iter().enumerate() {
-            if let Some(pair) = world.state.narrow_phase.contact_pair(*striker, *body) {
+        for (i, body) in colliders.iter().enumerate() {
+            if let Some(pair) = state.narrow_phase.contact_pair(*striker, *body) {
                 let impulse = pair.total_impulse_magnitude();
                 total += impulse;
                 if impulse > best.0 {

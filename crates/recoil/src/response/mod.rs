@@ -1,6 +1,7 @@
 //! The response (DESIGN steps 5–7): time alignment between a simulation and the reaction clips
-//! ([`align`], optimised with [`bfgs`]), blends ([`blend`]), and the [`pipeline`] that a game
-//! calls (the Responder).
+//! ([`align`], optimised with [`bfgs`]), blends ([`blend`]), the lookahead controller's
+//! targets ([`lookahead`]), features, the classifiers and the selection step ([`select`]); the
+//! runtime ([`crate::runtime`]) puts them together.
 
 pub mod align;
 pub mod bfgs;
@@ -8,9 +9,6 @@ pub mod blend;
 pub mod classify;
 pub mod features;
 pub mod lookahead;
-pub mod pipeline;
+pub mod select;
 
-pub use pipeline::{
-    AllEntries, Labelled, Reaction, Responder, ResponderConfig, Response, ResponseError,
-    SearchComparison, Selection, Selector,
-};
+pub use select::{AllEntries, Selection, Selector};

@@ -13,7 +13,7 @@ use crate::response::align::GroundTransform;
 use crate::response::blend::eased;
 use crate::response::lookahead::Lookahead;
 use crate::runtime::foresight::{Foresight, StrikerCopy};
-use crate::runtime::reactor::{Decision, MotionRef, Reactor};
+use crate::runtime::reactor::{Decision, DecisionTrack, MotionRef, Reactor};
 use glam::Vec3;
 use rapier3d::prelude::ColliderHandle;
 use serde::Serialize;
@@ -196,6 +196,8 @@ pub struct Actor {
     pub(crate) track: Vec<TrackFrame>,
     /// The latest decision.
     pub(crate) decision: Option<Decision>,
+    /// Its track ([`crate::runtime::ReactorConfig::keep_decision_tracks`]).
+    pub(crate) decision_track: Option<Box<DecisionTrack>>,
     /// The last striker that hit it (ball or actor key) and when it last touched, s.
     pub(crate) last_striker: Option<(u64, f64)>,
     /// Hit since it last was on its base motion.
@@ -232,6 +234,11 @@ impl Actor {
     /// The latest decision (entry, mirror, fs, fm, D, votes, timings), if it was ever hit.
     pub fn decision(&self) -> Option<&Decision> {
         self.decision.as_ref()
+    }
+
+    /// The latest decision's track, when the reactor keeps them.
+    pub fn decision_track(&self) -> Option<&DecisionTrack> {
+        self.decision_track.as_deref()
     }
 
     /// The index of its base motion in the library.

@@ -6,7 +6,8 @@
 
 use crate::character::{BODY_COUNT, Character};
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
-use crate::physics::impact::spawn_ball;
+use crate::physics::impact::{spawn_ball, strike_contact_in};
+use crate::physics::simulate::IMPACT_WINDOW_S;
 use crate::physics::ragdoll::{
     Owner, PhysicsConfig, Ragdoll, WorldState, empty_state, insert_ground, insert_ragdoll,
     step_state,
@@ -46,6 +47,10 @@ pub struct Foresight {
     pub track: Track,
     steps: u32,
     total_steps: u32,
+    /// The striker copy's colliders.
+    strikers: Vec<ColliderHandle>,
+    /// Contact impulse striker ↔ character over the first [`IMPACT_WINDOW_S`], N·s.
+    pub impulse_ns: f32,
 }
 
 impl Clone for Foresight {
@@ -62,6 +67,8 @@ impl Clone for Foresight {
             track: self.track.clone(),
             steps: self.steps,
             total_steps: self.total_steps,
+            strikers: self.strikers.clone(),
+            impulse_ns: self.impulse_ns,
         }
     }
 }
@@ -99,6 +106,7 @@ impl Foresight {
         reactor
             .pass1_controller()
             .drive(&mut state, &ragdoll, held, None);
+        let mut strikers = Vec::new();
         let striker = match striker {
             StrikerCopy::None => None,
             StrikerCopy::Ball {
@@ -107,7 +115,7 @@ impl Foresight {
                 mass,
                 radius,
             } => {
-                spawn_ball(
+                let ball = spawn_ball(
                     &mut state,
                     mass,
                     radius,
@@ -115,12 +123,14 @@ impl Foresight {
                     velocity,
                     Owner::Striker(0),
                 );
+                strikers.push(ball.collider);
                 None
             }
             StrikerCopy::Actor(play) => {
                 let pose = play.pose(reactor);
                 let copy = insert_ragdoll(&mut state, c, &pose, physics, 1);
                 copy.set_striking(&mut state, matches!(play.motion, MotionRef::Opponent(_)));
+                strikers.extend_from_slice(&copy.colliders);
                 Some((copy, play))
             }
         };
@@ -146,6 +156,8 @@ impl Foresight {
             track,
             steps: 0,
             total_steps,
+            strikers,
+            impulse_ns: 0.0,
         }
     }
 
@@ -172,6 +184,10 @@ impl Foresight {
             step_state(&mut self.pipeline, &self.params, self.gravity, &mut self.state);
             self.steps += 1;
             let since = self.steps as f32 * dt;
+            if since <= IMPACT_WINDOW_S + 0.5 * dt {
+                self.impulse_ns +=
+                    strike_contact_in(&self.state, &self.ragdoll.colliders, &self.strikers).0;
+            }
             let next = self.track.frames.len() as f32 / fps;
             if since + 0.5 * dt >= next {
                 self.track.frames.push(TrackFrame::record_ragdoll(

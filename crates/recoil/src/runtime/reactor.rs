@@ -14,7 +14,7 @@ use crate::response::align::{
 };
 use crate::response::classify::{ClassifierSelector, default_model, svm::SvmModel};
 use crate::response::features::FeatureLayout;
-use crate::response::pipeline::Selector;
+use crate::response::select::Selector;
 use crate::runtime::RuntimeError;
 use serde::Serialize;
 use std::time::Instant;
@@ -67,6 +67,8 @@ pub struct ReactorConfig {
     pub foresight_steps_per_step: u32,
     /// Physics rate of the look-ahead worlds, Hz (the stage's own is `physics.rate_hz`).
     pub foresight_rate_hz: f32,
+    /// Keep each actor's latest decision track (offline: labelling, benchmarks, pictures).
+    pub keep_decision_tracks: bool,
 }
 
 /// Default decision instant, s (the paper records features 0–0.2 s after contact).
@@ -126,6 +128,7 @@ impl Default for ReactorConfig {
             min_hit_speed: DEFAULT_MIN_HIT_SPEED,
             foresight_steps_per_step: DEFAULT_FORESIGHT_STEPS_PER_STEP,
             foresight_rate_hz: DEFAULT_FORESIGHT_RATE_HZ,
+            keep_decision_tracks: false,
         }
     }
 }
@@ -171,6 +174,9 @@ pub struct Decision {
     pub votes: Vec<(usize, f32)>,
     /// The exhaustive optimum over every entry ([`ReactorConfig::with_exhaustive`]).
     pub exhaustive: Option<Alignment>,
+    /// Contact impulse of the hit over its first 0.1 s (in the look-ahead world), N·s; 0 for
+    /// a push.
+    pub impulse_ns: f32,
     /// Milliseconds per stage of the decision.
     pub timings: DecisionTimings,
 }
@@ -451,22 +457,8 @@ impl Reactor {
         let track = foresight.track.clone();
         let poses: Vec<Pose> = track.frames.iter().map(|f| f.pose).collect();
         let body_data = MotionFeatures::new("simulation", &self.library.character, &poses, fps)?;
-        let mut best: Option<Alignment> = None;
-        for &k in &selection.candidates {
-            let clip = self.entries.get(k).ok_or(RuntimeError::BadCandidate(k))?;
-            let a = optimised(
-                &body_data,
-                clip,
-                k,
-                self.fs_span(),
-                &self.config.window,
-                &self.config.search,
-            )?;
-            if best.is_none_or(|b| a.error < b.error) {
-                best = Some(a);
-            }
-        }
-        let best = best.ok_or(RuntimeError::NoCandidates)?;
+        let best = self.align_candidates(&body_data, &selection.candidates);
+        let best = best?;
         timings.align = ms(t);
         timings.total = ms(start);
         let t = Instant::now();
@@ -488,6 +480,7 @@ impl Reactor {
                 error: best.error,
                 votes: selection.votes,
                 exhaustive,
+                impulse_ns: foresight.impulse_ns,
                 timings,
             },
             DecisionTrack {
@@ -496,6 +489,35 @@ impl Reactor {
                 body_data,
             },
         ))
+    }
+
+    /// The selector's choice for a feature vector (the shared selector).
+    pub fn select(&self, features: &[f32]) -> crate::response::Selection {
+        self.selector.select(features, self.library.entries.len())
+    }
+
+    /// The best optimised alignment among `candidates` on a decision track.
+    pub fn align_candidates(
+        &self,
+        body_data: &MotionFeatures,
+        candidates: &[usize],
+    ) -> Result<Alignment, RuntimeError> {
+        let mut best: Option<Alignment> = None;
+        for &k in candidates {
+            let clip = self.entries.get(k).ok_or(RuntimeError::BadCandidate(k))?;
+            let a = optimised(
+                body_data,
+                clip,
+                k,
+                self.fs_span(),
+                &self.config.window,
+                &self.config.search,
+            )?;
+            if best.is_none_or(|b| a.error < b.error) {
+                best = Some(a);
+            }
+        }
+        best.ok_or(RuntimeError::NoCandidates)
     }
 
     /// The exhaustive best alignment of every entry on a decision track, in entry order.

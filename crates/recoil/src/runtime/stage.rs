@@ -348,6 +348,7 @@ impl Stage {
             previous: transforms,
             track: Vec::with_capacity(frames),
             decision: None,
+            decision_track: None,
             last_striker: None,
             reacting: false,
             foresight: None,
@@ -629,8 +630,12 @@ impl Stage {
         };
         for ((i, _), result) in work.into_iter().zip(results) {
             match result {
-                Ok((decision, _)) => {
-                    self.actors[i].apply_decision(&r, decision, now, &mut self.events)
+                Ok((decision, track)) => {
+                    let a = &mut self.actors[i];
+                    if r.config.keep_decision_tracks {
+                        a.decision_track = Some(Box::new(track));
+                    }
+                    a.apply_decision(&r, decision, now, &mut self.events)
                 }
                 Err(e) => {
                     self.actors[i].abandon(&r, &mut self.state, now, &mut self.events);

@@ -11,7 +11,7 @@
 use crate::library::Library;
 use crate::physics::simulate::Scenario;
 use crate::response::features::FeatureLayout;
-use crate::response::pipeline::{Labelled, Responder, ResponseError};
+use crate::training::respond::{Labelled, Responder, ResponseError};
 use crate::training::scenario::ScenarioDistribution;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -153,14 +153,22 @@ fn unchecked(text: &str) -> Result<&str, String> {
     Ok(json)
 }
 
+/// How rows are labelled: scenarios played on the runtime (live features to the decision,
+/// the look-ahead world's track for the alignment).
+pub const LABELLER: &str = "runtime stage, look-ahead track";
+
 /// The labeller's settings hash of `responder` (with the alignment code's version).
 pub fn labeller_hash(responder: &Responder) -> String {
-    let c = &responder.config;
+    let c = &responder.reactor.config;
     let json = serde_json::to_string(&(
         crate::response::align::ALIGNMENT_VERSION,
-        &c.simulation,
+        LABELLER,
+        &c.physics,
+        &c.pass1_gains,
+        c.foresight_rate_hz,
         &c.window,
         &c.search,
+        c.decision_s,
         c.min_reaction_s,
         c.search_span_s,
     ))
@@ -261,7 +269,7 @@ impl Dataset {
 
     /// Errors unless `self` was made for this library and labeller.
     pub fn check_compatible(&self, responder: &Responder) -> Result<(), DatasetError> {
-        let lib = &responder.library;
+        let lib = responder.library();
         if self.header.library != lib.fingerprint() {
             return Err(DatasetError::Mismatch(format!(
                 "the dataset was labelled on library {}, not this one ({})",
@@ -270,6 +278,7 @@ impl Dataset {
             )));
         }
         responder
+            .reactor
             .config
             .features
             .check(&self.header.layout)
@@ -356,11 +365,11 @@ pub fn generate(
     if options.count > MAX_COUNT {
         return Err(DatasetError::BadCount(options.count));
     }
-    let lib: &Library = &responder.library;
+    let lib: &Library = responder.library();
     let header = DatasetHeader {
         format: DATASET_FORMAT.to_string(),
         version: DATASET_VERSION,
-        layout: responder.config.features.clone(),
+        layout: responder.reactor.config.features.clone(),
         library: lib.fingerprint(),
         entries: lib.entry_names(),
         labeller: labeller_hash(responder),

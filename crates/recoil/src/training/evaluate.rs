@@ -6,7 +6,7 @@
 use crate::library::Library;
 use crate::response::classify::Classifier;
 use crate::response::features::FeatureLayout;
-use crate::response::pipeline::Labelled;
+use crate::training::respond::Labelled;
 use crate::training::dataset::Dataset;
 use serde::Serialize;
 use std::collections::BTreeMap;

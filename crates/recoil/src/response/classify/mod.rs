@@ -8,7 +8,7 @@ pub mod knn;
 pub mod svm;
 
 use crate::response::features::{FeatureError, FeatureLayout, FeatureSet};
-use crate::response::pipeline::{Selection, Selector};
+use crate::response::select::{Selection, Selector};
 use serde::{Deserialize, Serialize};
 
 /// Why a classifier could not be trained, loaded or used.

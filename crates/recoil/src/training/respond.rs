@@ -1,0 +1,440 @@
+//! Scenarios played on the runtime (offline): a stage with one actor on its base motion, the
+//! scenario's ball thrown at it (or an opponent placed to punch it), stepped at the clip rate
+//! and recorded. `respond`, `demo`, `bench`, `generate` and the labeller are loops over this —
+//! the same code path a game runs.
+
+use crate::character::{Body, Shape};
+use crate::library::{Library, Strategy};
+use crate::motion::{Clip, ClipError, Pose, forward_kinematics};
+use crate::physics::impact::MAX_FLIGHT_S;
+use crate::physics::simulate::{Impact, ImpactInfo, MISS_GRACE_S, Scenario};
+use crate::response::Selector;
+use crate::response::align::Alignment;
+use crate::runtime::{
+    ActorId, ActorSpec, ActorState, Decision, DecisionTrack, EventKind, MotionRef, Reactor,
+    ReactorConfig, RuntimeError, Stage,
+};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Why a scenario could not be played.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResponseError {
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+    #[error(transparent)]
+    Clip(#[from] ClipError),
+}
+
+/// Milliseconds spent per stage of one response.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Timings {
+    /// Stepping the stage from contact until the clip plays (live physics and the
+    /// look-ahead simulation), without the decision's other stages.
+    pub physics: f64,
+    pub features: f64,
+    pub classify: f64,
+    pub align: f64,
+    /// The blend runs inside the stage's steps (its cost is in `physics`): 0.
+    pub blend: f64,
+    /// From contact until the clip plays, everything.
+    pub total: f64,
+    /// The diagnostic exhaustive search (0 without it).
+    pub exhaustive: f64,
+}
+
+/// The chosen reaction.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Reaction {
+    /// Index into the library's entries.
+    pub entry: usize,
+    pub name: String,
+    pub mirrored: bool,
+    pub strategy: Strategy,
+    /// Simulation frames after contact and clip frame of the alignment.
+    pub fs: f32,
+    pub fm: f32,
+    /// Window error there.
+    pub error: f32,
+    /// The exhaustive optimum over every entry, when asked for.
+    pub exhaustive: Option<Alignment>,
+    /// The selector's votes (empty for [`crate::response::AllEntries`]).
+    pub votes: Vec<(usize, f32)>,
+}
+
+/// A played scenario at the clip rate.
+#[derive(Clone, Debug)]
+pub struct Response {
+    /// `None` when nothing hit.
+    pub impact: Option<ImpactInfo>,
+    /// The base motion from the scenario's start to contact.
+    pub before: Vec<Pose>,
+    /// From contact on: simulation, blend, clip, recovery, back on the base motion (on a miss:
+    /// empty, the base motion is all in `before`).
+    pub motion: Clip,
+    /// The actor's state at each frame of `before` then `motion`.
+    pub states: Vec<ActorState>,
+    pub reaction: Option<Reaction>,
+    /// Frames of `motion` where the blend into the clip starts and ends.
+    pub blend_frames: (usize, usize),
+    /// The striker's shapes (world frame) at every frame of `before` then `motion`: the ball,
+    /// or the opponent's bodies.
+    pub striker: Vec<Vec<Shape>>,
+    pub timings: Timings,
+}
+
+/// What the offline labeller records for one scenario that hit.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Labelled {
+    /// The body hit first.
+    pub body: Body,
+    /// Striker impulse over the impact window, N·s.
+    pub impulse_ns: f32,
+    /// The full feature vector ([`ReactorConfig::features`]).
+    pub features: Vec<f32>,
+    /// The exhaustive best alignment of every entry, in entry order.
+    pub exhaustive: Vec<Alignment>,
+    /// The optimised (grid + BFGS) alignment of every entry, in entry order.
+    pub optimised: Vec<Alignment>,
+}
+
+impl Labelled {
+    /// The label: the entry of the exhaustive optimum.
+    pub fn label(&self) -> usize {
+        self.exhaustive
+            .iter()
+            .min_by(|a, b| a.error.total_cmp(&b.error))
+            .map_or(0, |a| a.clip)
+    }
+
+    /// D of the exhaustive optimum.
+    pub fn best_error(&self) -> f32 {
+        self.exhaustive
+            .iter()
+            .map(|a| a.error)
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    /// The regret of choosing `entry` with the optimised alignment.
+    pub fn regret_of(&self, entry: usize) -> f32 {
+        self.optimised
+            .get(entry)
+            .map_or(f32::INFINITY, |a| regret(a.error, self.best_error()))
+    }
+}
+
+/// D of a choice over D of the optimum, minus one (0 when the optimum is a perfect match).
+pub fn regret(chosen: f32, optimum: f32) -> f32 {
+    if optimum > 0.0 { chosen / optimum - 1.0 } else { 0.0 }
+}
+
+/// One scenario of the Table 1 measurement ([`Responder::compare_searches`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SearchComparison {
+    /// Strategy of the exhaustive optimum's entry.
+    pub strategy: Strategy,
+    pub exhaustive_ms: f64,
+    /// Selection (classifier) + optimised alignment of its candidates.
+    pub optimised_ms: f64,
+    /// D of the optimised result over D of the exhaustive optimum, minus one.
+    pub regret: f32,
+    /// The whole response: stepping the stage from contact until the clip plays.
+    pub response_ms: f64,
+}
+
+/// How long a scenario is played.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Until {
+    /// The decision is made.
+    Decided,
+    /// The reaction clip plays.
+    ClipStarted,
+    /// Back on the base motion (and a little after).
+    BackToBase,
+}
+
+/// Frames recorded after the actor is back on its base motion.
+const TAIL_FRAMES: usize = 15;
+/// Longest a scenario plays after contact, s (a reaction, a get-up and the blends fit).
+pub const MAX_RESPONSE_S: f32 = 15.0;
+
+/// Scenarios on the runtime: a shared [`Reactor`] (its selector makes the choice).
+pub struct Responder {
+    pub reactor: Arc<Reactor>,
+}
+
+/// What one played scenario recorded.
+struct Played {
+    before: Vec<Pose>,
+    after: Vec<Pose>,
+    states: Vec<ActorState>,
+    striker: Vec<Vec<Shape>>,
+    contact: Option<(f32, Body)>,
+    decision: Option<Decision>,
+    track: Option<DecisionTrack>,
+    /// Frames after contact where the blend started and the clip started.
+    blend: (Option<usize>, Option<usize>),
+    /// Wall-clock from contact to the clip's start, ms.
+    response_ms: f64,
+}
+
+impl Responder {
+    /// A responder on `library` with `selector` and `config` (decision tracks are kept).
+    pub fn new(
+        library: Library,
+        selector: Box<dyn Selector + Send>,
+        config: ReactorConfig,
+    ) -> Result<Responder, ResponseError> {
+        let config = ReactorConfig {
+            keep_decision_tracks: true,
+            ..config
+        };
+        Ok(Responder {
+            reactor: Arc::new(Reactor::new(library, selector, config)?),
+        })
+    }
+
+    /// The offline labeller's responder: default settings, every entry aligned at each
+    /// decision (the labels come from the exhaustive search after it).
+    pub fn labeller(library: Library) -> Result<Responder, ResponseError> {
+        Responder::new(
+            library,
+            Box::new(crate::response::AllEntries),
+            ReactorConfig::default(),
+        )
+    }
+
+    /// The library.
+    pub fn library(&self) -> &Library {
+        &self.reactor.library
+    }
+
+    /// Plays `scenario` until `until`.
+    fn play(&self, scenario: &Scenario, until: Until) -> Result<Played, ResponseError> {
+        let r = &self.reactor;
+        let mut stage = Stage::new(Arc::clone(r));
+        let base = r.base_index(scenario.base)?;
+        let clip = r.clip(MotionRef::Base(base));
+        crate::physics::impact::check_range("phase", scenario.phase, &(0.0..=clip.duration()))
+            .map_err(RuntimeError::from)?;
+        // The actor starts where the clip is at its phase: the output is in the clip's frame.
+        let (at, heading) = crate::runtime::actor::anchor(&clip.sample(scenario.phase));
+        let actor = stage.add_actor(&ActorSpec {
+            base: scenario.base,
+            position: at,
+            heading,
+            phase: scenario.phase,
+        })?;
+        let (opponent, deadline) = match &scenario.impact {
+            Impact::Ball(ball) => {
+                stage.throw_at(actor, ball)?;
+                (None, MAX_FLIGHT_S + MISS_GRACE_S)
+            }
+            Impact::Opponent(o) => {
+                let id = stage.add_opponent(actor, o)?;
+                let punch = r.clip(MotionRef::Opponent(0)).duration();
+                (Some(id), punch + MISS_GRACE_S)
+            }
+        };
+        let fps = r.fps();
+        let mut p = Played {
+            before: vec![*stage.actor(actor)?.pose()],
+            after: Vec::new(),
+            states: vec![ActorState::Mocap],
+            striker: vec![striker_shapes(&stage, opponent)],
+            contact: None,
+            decision: None,
+            track: None,
+            blend: (None, None),
+            response_ms: 0.0,
+        };
+        let mut contact_wall = None;
+        let mut tail = None;
+        loop {
+            stage.step(1.0 / fps)?;
+            let a = stage.actor(actor)?;
+            for e in stage.events().iter().filter(|e| e.actor == actor) {
+                let frame = p.after.len();
+                match e.kind {
+                    EventKind::Contact { body, .. } if p.contact.is_none() => {
+                        p.contact = Some((e.time as f32, body));
+                        contact_wall = Some(Instant::now());
+                    }
+                    EventKind::Decided { .. } if p.decision.is_none() => {
+                        p.decision = a.decision().cloned();
+                        p.track = a.decision_track().cloned();
+                    }
+                    EventKind::BlendStarted => p.blend.0 = p.blend.0.or(Some(frame)),
+                    EventKind::ClipStarted => {
+                        p.blend.1 = p.blend.1.or(Some(frame));
+                        if let Some(t) = contact_wall {
+                            p.response_ms = t.elapsed().as_secs_f64() * 1000.0;
+                        }
+                    }
+                    EventKind::BackToBase => tail = tail.or(Some(TAIL_FRAMES)),
+                    _ => {}
+                }
+            }
+            let pose = *a.pose();
+            if p.contact.is_some() {
+                p.after.push(pose);
+            } else {
+                p.before.push(pose);
+            }
+            p.states.push(a.state());
+            p.striker.push(striker_shapes(&stage, opponent));
+            let done = match until {
+                Until::Decided => p.decision.is_some(),
+                Until::ClipStarted => p.blend.1.is_some(),
+                Until::BackToBase => tail == Some(0),
+            };
+            if let Some(t) = &mut tail {
+                *t = t.saturating_sub(1);
+            }
+            let since_contact = p.after.len() as f32 / fps;
+            let waited = p.before.len() as f32 / fps;
+            if done || since_contact > MAX_RESPONSE_S || (p.contact.is_none() && waited > deadline)
+            {
+                break;
+            }
+        }
+        Ok(p)
+    }
+
+    /// The full response to `scenario`: contact, decision, lookahead, blend, clip, recovery.
+    pub fn respond(&self, scenario: &Scenario) -> Result<Response, ResponseError> {
+        let lib = self.library();
+        let p = self.play(scenario, Until::BackToBase)?;
+        let fps = self.reactor.fps();
+        let impact = p.contact.map(|(time_s, body)| ImpactInfo {
+            time_s,
+            body,
+            impulse_ns: p.decision.as_ref().map_or(0.0, |d| d.impulse_ns),
+        });
+        let reaction = p.decision.as_ref().map(|d| {
+            let entry = &lib.entries[d.entry];
+            Reaction {
+                entry: d.entry,
+                name: entry.name.clone(),
+                mirrored: entry.mirrored,
+                strategy: entry.strategy,
+                fs: d.fs,
+                fm: d.fm,
+                error: d.error,
+                exhaustive: d.exhaustive,
+                votes: d.votes.clone(),
+            }
+        });
+        let mut timings = Timings {
+            total: p.response_ms,
+            ..Timings::default()
+        };
+        if let Some(d) = &p.decision {
+            timings.features = d.timings.features;
+            timings.classify = d.timings.classify;
+            timings.align = d.timings.align;
+            timings.exhaustive = d.timings.exhaustive;
+            timings.physics = (timings.total
+                - timings.features
+                - timings.classify
+                - timings.align
+                - timings.exhaustive)
+                .max(0.0);
+            timings.total -= timings.exhaustive;
+        }
+        let motion = if p.after.is_empty() {
+            Clip::new("response", fps, p.before.last().copied().into_iter().collect())?
+        } else {
+            Clip::new("response", fps, p.after)?
+        };
+        Ok(Response {
+            impact,
+            before: p.before,
+            motion,
+            states: p.states,
+            reaction,
+            blend_frames: (p.blend.0.unwrap_or(0), p.blend.1.unwrap_or(0)),
+            striker: p.striker,
+            timings,
+        })
+    }
+
+    /// What the offline labeller records for one scenario: the live feature vector, the
+    /// exhaustive best alignment of every entry and the optimised one of every entry, on the
+    /// decision's track. `None` when nothing hit.
+    pub fn label(&self, scenario: &Scenario) -> Result<Option<Labelled>, ResponseError> {
+        let p = self.play(scenario, Until::Decided)?;
+        let (Some((_, body)), Some(track), Some(d)) = (p.contact, p.track, p.decision) else {
+            return Ok(None);
+        };
+        Ok(Some(Labelled {
+            body,
+            impulse_ns: d.impulse_ns,
+            exhaustive: self.reactor.exhaustive(&track.body_data)?,
+            optimised: self.reactor.optimise_all(&track.body_data)?,
+            features: track.features,
+        }))
+    }
+
+    /// The paper's Table 1 measurement for one scenario: on the decision's track, the
+    /// exhaustive search (every entry × fs × fm) and the optimised pipeline (the selector's
+    /// candidates, grid + BFGS each) side by side, and the whole response. `None` when
+    /// nothing hit.
+    pub fn compare_searches(
+        &self,
+        scenario: &Scenario,
+    ) -> Result<Option<SearchComparison>, ResponseError> {
+        let p = self.play(scenario, Until::ClipStarted)?;
+        let Some(track) = p.track else {
+            return Ok(None);
+        };
+        let r = &self.reactor;
+        let t = Instant::now();
+        let ex = r
+            .exhaustive(&track.body_data)?
+            .into_iter()
+            .min_by(|a, b| a.error.total_cmp(&b.error))
+            .ok_or(RuntimeError::NoCandidates)?;
+        let exhaustive_ms = t.elapsed().as_secs_f64() * 1000.0;
+        let t = Instant::now();
+        let selection = r.select(&track.features);
+        let best = r.align_candidates(&track.body_data, &selection.candidates)?;
+        let optimised_ms = t.elapsed().as_secs_f64() * 1000.0;
+        Ok(Some(SearchComparison {
+            strategy: self.library().entries[ex.clip].strategy,
+            exhaustive_ms,
+            optimised_ms,
+            regret: regret(best.error, ex.error),
+            response_ms: p.response_ms,
+        }))
+    }
+}
+
+/// The striker's shapes now: every ball, and the opponent's bodies (world frame).
+fn striker_shapes(stage: &Stage, opponent: Option<ActorId>) -> Vec<Shape> {
+    let mut shapes: Vec<Shape> = stage
+        .balls()
+        .map(|(_, center, radius)| Shape::Sphere { center, radius })
+        .collect();
+    if let Some(a) = opponent.and_then(|o| stage.actor(o).ok()) {
+        let c = &stage.reactor().library.character;
+        let bodies = forward_kinematics(c, a.pose());
+        for (shape, t) in c.shapes.iter().zip(&bodies) {
+            match *shape {
+                Shape::Capsule { a, b, radius } => shapes.push(Shape::Capsule {
+                    a: t.transform_point(a),
+                    b: t.transform_point(b),
+                    radius,
+                }),
+                Shape::Sphere { center, radius } => shapes.push(Shape::Sphere {
+                    center: t.transform_point(center),
+                    radius,
+                }),
+                // The renderer draws boxes only on the character itself.
+                Shape::Cuboid { .. } => {}
+            }
+        }
+    }
+    shapes
+}
