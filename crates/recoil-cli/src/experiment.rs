@@ -7,9 +7,9 @@ use recoil::response::classify::Classifier;
 use recoil::response::classify::forest::{DEFAULT_TREES, RandomForest};
 use recoil::response::classify::knn::{DEFAULT_K, Knn};
 use recoil::response::features::FeatureSet;
-use recoil::training::respond::Responder;
 use recoil::training::dataset::{Dataset, GenerateOptions, Shard, generate};
 use recoil::training::evaluate::{Evaluation, evaluate, examples, select_features};
+use recoil::training::respond::Responder;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 

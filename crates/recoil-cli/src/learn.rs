@@ -4,9 +4,9 @@ use anyhow::{Context, Result, bail};
 use recoil::Library;
 use recoil::response::classify::svm::{SvmGrid, SvmModel};
 use recoil::response::features::FeatureSet;
-use recoil::training::respond::Responder;
 use recoil::training::dataset::{Dataset, GenerateOptions, Shard, generate, merge};
 use recoil::training::evaluate::{evaluate, examples};
+use recoil::training::respond::Responder;
 use recoil::training::scenario::ScenarioDistribution;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -203,7 +203,10 @@ pub fn load_model(library: &Library, path: Option<&Path>) -> Result<SvmModel> {
         }
         None => recoil::response::classify::default_model()?,
     };
-    model.check_compatible(&recoil::runtime::ReactorConfig::default().features, &library.fingerprint())?;
+    model.check_compatible(
+        &recoil::runtime::ReactorConfig::default().features,
+        &library.fingerprint(),
+    )?;
     Ok(model)
 }
 

@@ -7,9 +7,10 @@ use recoil::library::{BaseKind, Library, Motion};
 use recoil::motion::bvh::{Bvh, write_clip};
 use recoil::motion::retarget::{JointMap, RetargetOptions, import};
 use recoil::motion::{Clip, HeadingFrame};
-use recoil::physics::simulate::{Scenario, SimulationConfig, simulate, stress};
+use recoil::physics::simulate::{DEFAULT_SECONDS_AFTER_CONTACT, Scenario};
 use recoil::physics::{Ball, Impact, Opponent};
 use recoil::render::{FilmstripOptions, clip_panels, encode_png, filmstrip_png, render_panels};
+use recoil::training::respond::{Responder, stress};
 
 /// Seconds into the walk at which the demo's ball is thrown.
 const DEMO_PHASE_S: f32 = 0.3;
@@ -110,7 +111,7 @@ enum Command {
         #[command(flatten)]
         scenario: ScenarioArgs,
         /// Seconds simulated after contact.
-        #[arg(long, default_value_t = recoil::physics::simulate::DEFAULT_SECONDS_AFTER_CONTACT)]
+        #[arg(long, default_value_t = DEFAULT_SECONDS_AFTER_CONTACT)]
         seconds: f32,
         /// Folder for track.bvh and filmstrip.png.
         #[arg(long, value_name = "DIR")]
@@ -637,11 +638,7 @@ fn cmd_simulate(
     json: bool,
 ) -> Result<()> {
     let impact = scenario.impact;
-    let config = SimulationConfig {
-        seconds,
-        ..SimulationConfig::default()
-    };
-    let sim = simulate(library, scenario, &config)?;
+    let sim = Responder::ragdoll_only(library.clone())?.simulate(scenario, seconds)?;
     let clip = sim.clip("simulation")?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_file(
@@ -708,11 +705,12 @@ fn cmd_stress(library: &Library, impacts: usize, seed: u64, json: bool) -> Resul
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let start = std::time::Instant::now();
+    let responder = Responder::ragdoll_only(library.clone())?;
     let r = stress(
-        library,
+        &responder,
         impacts,
+        DEFAULT_SECONDS_AFTER_CONTACT,
         &|i| recoil::training::scenario::random_scenario(library, seed, i),
-        &SimulationConfig::default(),
         &|| bar.inc(1),
     )?;
     bar.finish_and_clear();
@@ -744,7 +742,6 @@ fn cmd_respond(
     json: bool,
 ) -> Result<()> {
     use recoil::runtime::ReactorConfig;
-    use recoil::training::respond::Responder;
     let config = ReactorConfig {
         with_exhaustive: true,
         ..ReactorConfig::default()
@@ -898,7 +895,6 @@ fn cmd_bench(
     choice: &Choice,
     json: bool,
 ) -> Result<()> {
-    use recoil::training::respond::Responder;
     let responder = Responder::new(
         library.clone(),
         choice.selector(),

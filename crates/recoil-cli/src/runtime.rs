@@ -9,15 +9,26 @@ use std::sync::Arc;
 /// Most actors `recoil crowd` accepts (the stage's own cap may be lower).
 const MAX_CROWD: usize = 100_000;
 
-pub fn cmd_crowd(library: &Library, config: &CrowdConfig, threads: usize, json: bool) -> Result<()> {
+pub fn cmd_crowd(
+    library: &Library,
+    config: &CrowdConfig,
+    threads: usize,
+    json: bool,
+) -> Result<()> {
     if config.actors == 0 || config.actors > MAX_CROWD {
-        bail!("--actors {} is out of range (1 to {MAX_CROWD})", config.actors);
+        bail!(
+            "--actors {} is out of range (1 to {MAX_CROWD})",
+            config.actors
+        );
     }
     if !(config.seconds.is_finite() && config.seconds > 0.0 && config.seconds <= 3600.0) {
         bail!("--seconds {} is out of range (0 to 3600)", config.seconds);
     }
     if !(config.hit_rate.is_finite() && (0.0..=60.0).contains(&config.hit_rate)) {
-        bail!("--hit-rate {} is out of range (0 to 60 per actor per second)", config.hit_rate);
+        bail!(
+            "--hit-rate {} is out of range (0 to 60 per actor per second)",
+            config.hit_rate
+        );
     }
     if threads == 0 || threads > 256 {
         bail!("--threads {threads} is out of range (1 to 256)");
@@ -27,13 +38,13 @@ pub fn cmd_crowd(library: &Library, config: &CrowdConfig, threads: usize, json: 
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
-        indicatif::ProgressBar::new(frames).with_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} frames {per_sec} eta {eta}",
-            )?,
-        )
+        indicatif::ProgressBar::new(frames).with_style(indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} frames {per_sec} eta {eta}",
+        )?)
     };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
     let report = pool.install(|| crowd(reactor, config, &|| bar.inc(1)))?;
     bar.finish_and_clear();
     let mut value = serde_json::to_value(&report)?;

@@ -6,10 +6,11 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use recoil::Library;
 use recoil::library::BaseKind;
 use recoil::physics::Ball;
-use recoil::physics::simulate::{Impact, Scenario, SimulationConfig, simulate};
+use recoil::physics::simulate::{Impact, Scenario};
 use recoil::response::align::{
     MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
 };
+use recoil::training::respond::Responder;
 use std::hint::black_box;
 
 /// Search span of the simulation frame (contact .. +0.67 s at 30 fps).
@@ -22,7 +23,10 @@ fn bench(c: &mut Criterion) {
         phase: 0.3,
         impact: Impact::Ball(Ball::default()),
     };
-    let sim = simulate(&lib, &scenario, &SimulationConfig::default()).expect("simulates");
+    let sim = Responder::ragdoll_only(lib.clone())
+        .expect("responder")
+        .simulate(&scenario, 1.5)
+        .expect("simulates");
     let poses: Vec<_> = sim.track.frames.iter().map(|f| f.pose).collect();
     let track = MotionFeatures::new("track", &lib.character, &poses, sim.track.fps).expect("track");
     let clips: Vec<MotionFeatures> = lib

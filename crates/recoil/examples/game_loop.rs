@@ -19,9 +19,14 @@ fn main() -> Result<(), recoil::Error> {
 
     // Three walkers and an idler, spread out and facing different ways.
     let mut actors = Vec::new();
-    for (k, base) in [BaseKind::Walk, BaseKind::Idle, BaseKind::Walk, BaseKind::Walk]
-        .into_iter()
-        .enumerate()
+    for (k, base) in [
+        BaseKind::Walk,
+        BaseKind::Idle,
+        BaseKind::Walk,
+        BaseKind::Walk,
+    ]
+    .into_iter()
+    .enumerate()
     {
         actors.push(stage.add_actor(&ActorSpec {
             base,
@@ -50,7 +55,11 @@ fn main() -> Result<(), recoil::Error> {
         for e in stage.events() {
             let what = match e.kind {
                 EventKind::Decided {
-                    entry, fs, fm, spike_ms, ..
+                    entry,
+                    fs,
+                    fm,
+                    spike_ms,
+                    ..
                 } => format!(
                     "decided {} (fs {fs:.1}, fm {fm:.1}, {spike_ms:.1} ms)",
                     reactor.library.entry_names()[entry]

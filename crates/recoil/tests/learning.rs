@@ -8,17 +8,15 @@ use recoil::response::classify::knn::Knn;
 use recoil::response::classify::svm::{SvmGrid, SvmModel, SvmParams};
 use recoil::response::classify::{Classifier, ClassifyError, default_model};
 use recoil::response::features::{FeatureLayout, FeatureSet, SMALL_FEATURES};
-use recoil::training::respond::Responder;
 use recoil::training::dataset::{Dataset, DatasetError, GenerateOptions, Shard, generate, merge};
+use recoil::training::respond::Responder;
 use recoil::training::scenario::ScenarioDistribution;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
 fn responder() -> &'static Responder {
     static R: OnceLock<Responder> = OnceLock::new();
-    R.get_or_init(|| {
-        Responder::labeller(Library::embedded().unwrap()).unwrap()
-    })
+    R.get_or_init(|| Responder::labeller(Library::embedded().unwrap()).unwrap())
 }
 
 fn temp(name: &str) -> PathBuf {
@@ -360,7 +358,10 @@ fn the_shipped_model_fits_the_embedded_library_and_drives_the_pipeline() {
     let model = default_model().unwrap();
     let lib = responder().library().clone();
     model
-        .check_compatible(&recoil::runtime::ReactorConfig::default().features, &lib.fingerprint())
+        .check_compatible(
+            &recoil::runtime::ReactorConfig::default().features,
+            &lib.fingerprint(),
+        )
         .unwrap();
     assert!(model.header.examples >= 5500);
     let scenario = ScenarioDistribution::named("walk")

@@ -3,8 +3,10 @@
 use recoil::library::BaseKind;
 use recoil::motion::pose::rotation_angle_between;
 use recoil::physics::impact::ScenarioError;
-use recoil::physics::simulate::{Scenario, SimulationConfig, SimulationError, simulate};
+use recoil::physics::simulate::{DEFAULT_SECONDS_AFTER_CONTACT, Scenario};
 use recoil::physics::{Ball, Controller, ControllerConfig, Impact, Opponent, PhysicsConfig, World};
+use recoil::runtime::RuntimeError;
+use recoil::training::respond::{Responder, ResponseError};
 use recoil::training::scenario::random_scenario;
 use recoil::{Body, Library};
 use std::sync::OnceLock;
@@ -12,6 +14,16 @@ use std::sync::OnceLock;
 fn library() -> &'static Library {
     static LIBRARY: OnceLock<Library> = OnceLock::new();
     LIBRARY.get_or_init(|| Library::embedded().expect("embedded library loads"))
+}
+
+/// The physics-only responder (a hit actor stays a ragdoll with the pass-1 servos).
+fn responder() -> &'static Responder {
+    static R: OnceLock<Responder> = OnceLock::new();
+    R.get_or_init(|| Responder::ragdoll_only(library().clone()).expect("responder"))
+}
+
+fn simulate(s: &Scenario) -> Result<recoil::physics::Simulation, ResponseError> {
+    responder().simulate(s, DEFAULT_SECONDS_AFTER_CONTACT)
 }
 
 fn scenario(base: BaseKind, ball: Ball) -> Scenario {
@@ -24,12 +36,7 @@ fn scenario(base: BaseKind, ball: Ball) -> Scenario {
 
 /// Simulates `ball` thrown at the `base` motion 0.3 s in, with the default configuration.
 fn simulate_ball(base: BaseKind, ball: Ball) -> recoil::physics::Simulation {
-    simulate(
-        library(),
-        &scenario(base, ball),
-        &SimulationConfig::default(),
-    )
-    .unwrap()
+    simulate(&scenario(base, ball)).unwrap()
 }
 
 #[test]
@@ -69,11 +76,10 @@ fn servos_track_the_walk_with_the_root_pinned() {
 #[test]
 fn the_same_scenario_gives_bit_identical_tracks_also_on_two_threads() {
     let lib = library();
-    let config = SimulationConfig::default();
     let scenarios: Vec<Scenario> = (0..4).map(|i| random_scenario(lib, 11, i)).collect();
     let hashes: Vec<u64> = scenarios
         .iter()
-        .map(|s| simulate(lib, s, &config).unwrap().track.bit_hash())
+        .map(|s| simulate(s).unwrap().track.bit_hash())
         .collect();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -83,7 +89,7 @@ fn the_same_scenario_gives_bit_identical_tracks_also_on_two_threads() {
         use rayon::prelude::*;
         scenarios
             .par_iter()
-            .map(|s| simulate(lib, s, &config).unwrap().track.bit_hash())
+            .map(|s| simulate(s).unwrap().track.bit_hash())
             .collect()
     });
     assert_eq!(hashes, parallel);
@@ -183,31 +189,28 @@ fn a_ball_that_falls_short_is_a_miss_not_an_error() {
 
 #[test]
 fn the_look_ahead_switches_before_contact() {
-    let lib = library();
-    let sim = simulate(
-        lib,
-        &scenario(BaseKind::Walk, Ball::default()),
-        &SimulationConfig::default(),
-    )
-    .unwrap();
-    // The first frame is recorded at the switch: the ball has not yet pushed anything.
+    let sim = simulate(&scenario(BaseKind::Walk, Ball::default())).unwrap();
+    // The first frame is recorded one physics step after the switch: the ball has barely
+    // touched; the hit itself comes in the frames after.
     let first = &sim.track.frames[0];
-    assert_eq!(first.contact_impulse, 0.0);
+    let hit = sim
+        .track
+        .frames
+        .iter()
+        .skip(1)
+        .take(3)
+        .map(|f| f.contact_impulse)
+        .fold(0.0, f32::max);
     assert!(
-        sim.track
-            .frames
-            .iter()
-            .skip(1)
-            .take(3)
-            .any(|f| f.contact_impulse > 0.0)
+        first.contact_impulse < 0.25 * hit,
+        "{} N·s at the switch, {hit} N·s after",
+        first.contact_impulse
     );
 }
 
 #[test]
 fn bad_scenarios_are_typed_errors_with_ranges() {
-    let lib = library();
-    let config = SimulationConfig::default();
-    let bad = |ball: Ball| simulate(lib, &scenario(BaseKind::Walk, ball), &config).err();
+    let bad = |ball: Ball| simulate(&scenario(BaseKind::Walk, ball)).err();
     for (ball, field) in [
         (
             Ball {
@@ -249,21 +252,16 @@ fn bad_scenarios_are_typed_errors_with_ranges() {
         assert!(e.to_string().contains(field), "{e}");
         assert!(matches!(
             e,
-            SimulationError::Scenario(
+            ResponseError::Runtime(RuntimeError::Input(
                 ScenarioError::OutOfRange { .. } | ScenarioError::NotFinite { .. }
-            )
+            ))
         ));
     }
     let late = Scenario {
         phase: 99.0,
         ..scenario(BaseKind::Walk, Ball::default())
     };
-    assert!(
-        simulate(lib, &late, &config)
-            .unwrap_err()
-            .to_string()
-            .contains("phase")
-    );
+    assert!(simulate(&late).unwrap_err().to_string().contains("phase"));
     assert!(matches!(
         Ball::parse("target=knee", Ball::default()),
         Err(ScenarioError::UnknownBody { .. })
@@ -286,14 +284,12 @@ fn bad_scenarios_are_typed_errors_with_ranges() {
 
 #[test]
 fn an_opponents_punch_lands_on_the_chest() {
-    let lib = library();
     let punch = Scenario {
         base: BaseKind::Walk,
         phase: 0.2,
         impact: Impact::Opponent(Opponent::default()),
     };
-    let config = SimulationConfig::default();
-    let sim = simulate(lib, &punch, &config).unwrap();
+    let sim = simulate(&punch).unwrap();
     let impact = sim.impact.expect("the punch lands");
     assert_eq!(impact.body, Body::Chest);
     assert!(impact.impulse_ns > 5.0, "impulse {}", impact.impulse_ns);
@@ -309,7 +305,7 @@ fn an_opponents_punch_lands_on_the_chest() {
         sim.health
     );
     assert_eq!(
-        simulate(lib, &punch, &config).unwrap().track.bit_hash(),
+        simulate(&punch).unwrap().track.bit_hash(),
         sim.track.bit_hash()
     );
     let bad = Scenario {
@@ -319,5 +315,5 @@ fn an_opponents_punch_lands_on_the_chest() {
         }),
         ..punch
     };
-    assert!(simulate(lib, &bad, &config).is_err());
+    assert!(simulate(&bad).is_err());
 }

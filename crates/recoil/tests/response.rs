@@ -4,8 +4,8 @@ use recoil::Library;
 use recoil::library::BaseKind;
 use recoil::physics::Ball;
 use recoil::physics::simulate::{Impact, Scenario};
-use recoil::response::blend::ease_in_out;
 use recoil::response::AllEntries;
+use recoil::response::blend::ease_in_out;
 use recoil::runtime::ReactorConfig;
 use recoil::training::respond::Responder;
 
@@ -59,12 +59,11 @@ fn responses_are_continuous_through_the_blend() {
         ),
     ] {
         let r = responder
-            .respond(
-                &Scenario {
-                    base,
-                    phase,
-                    impact: Impact::Ball(ball),
-                })
+            .respond(&Scenario {
+                base,
+                phase,
+                impact: Impact::Ball(ball),
+            })
             .unwrap();
         let reaction = r.reaction.as_ref().expect("a reaction");
         let clip = &responder.library().entries[reaction.entry].clip;
@@ -100,12 +99,11 @@ fn a_miss_gets_no_reaction() {
         ..Ball::default()
     };
     let r = responder
-        .respond(
-            &Scenario {
-                base: BaseKind::Walk,
-                phase: 0.3,
-                impact: Impact::Ball(ball),
-            })
+        .respond(&Scenario {
+            base: BaseKind::Walk,
+            phase: 0.3,
+            impact: Impact::Ball(ball),
+        })
         .unwrap();
     assert!(r.reaction.is_none() && r.impact.is_none());
     // The walk goes on: the root keeps moving, no freeze and no jump.

@@ -13,7 +13,9 @@ use std::sync::{Arc, OnceLock};
 fn reactor() -> Arc<Reactor> {
     static R: OnceLock<Arc<Reactor>> = OnceLock::new();
     R.get_or_init(|| {
-        Arc::new(Reactor::with_default_model(Library::embedded().expect("library")).expect("reactor"))
+        Arc::new(
+            Reactor::with_default_model(Library::embedded().expect("library")).expect("reactor"),
+        )
     })
     .clone()
 }
@@ -59,7 +61,9 @@ fn a_hit_walker_reacts_through_every_stage_and_walks_on() {
     stage.throw_at(a, &Ball::default()).unwrap();
     let (events, jump) = run(&mut stage, a, 6.0);
     let order = [
-        position(&events, |e| matches!(e, EventKind::Contact { rehit: false, .. })),
+        position(&events, |e| {
+            matches!(e, EventKind::Contact { rehit: false, .. })
+        }),
         position(&events, |e| matches!(e, EventKind::Decided { .. })),
         position(&events, |e| matches!(e, EventKind::BlendStarted)),
         position(&events, |e| matches!(e, EventKind::ClipStarted)),
@@ -69,9 +73,16 @@ fn a_hit_walker_reacts_through_every_stage_and_walks_on() {
     assert!(order.iter().all(Option::is_some), "{events:?}");
     assert!(order.windows(2).all(|w| w[0] < w[1]), "{events:?}");
     assert_eq!(stage.actor(a).unwrap().state(), ActorState::Mocap);
-    assert!(jump < MAX_FRAME_JUMP_M, "a body jumped {jump} m in one frame");
+    assert!(
+        jump < MAX_FRAME_JUMP_M,
+        "a body jumped {jump} m in one frame"
+    );
     let decision = stage.actor(a).unwrap().decision().expect("decided");
-    assert!(decision.fs >= 6.0 - 1e-3, "fs {} before the decision", decision.fs);
+    assert!(
+        decision.fs >= 6.0 - 1e-3,
+        "fs {} before the decision",
+        decision.fs
+    );
     assert!(decision.timings.total > 0.0);
 }
 
@@ -92,20 +103,29 @@ fn a_heavy_hit_from_behind_falls_gets_up_and_walks_on() {
     };
     stage.throw_at(a, &ball).unwrap();
     let (events, jump) = run(&mut stage, a, 7.0);
-    let getup = position(&events, |e| matches!(e, EventKind::Recovering { getup: true }));
+    let getup = position(&events, |e| {
+        matches!(e, EventKind::Recovering { getup: true })
+    });
     let started = position(&events, |e| matches!(e, EventKind::GetUpStarted));
     let up = position(&events, |e| matches!(e, EventKind::GotUp));
     let back = position(&events, |e| matches!(e, EventKind::BackToBase));
     assert!(getup < started && started < up && up < back, "{events:?}");
     assert!(getup.is_some());
     assert_eq!(stage.stats().got_up, 1);
-    assert!(jump < MAX_FRAME_JUMP_M, "a body jumped {jump} m in one frame");
+    assert!(
+        jump < MAX_FRAME_JUMP_M,
+        "a body jumped {jump} m in one frame"
+    );
     // Standing and walking again: the pelvis is up and moving.
     let p0 = stage.actor(a).unwrap().pose().root_position;
     run(&mut stage, a, 0.5);
     let p1 = stage.actor(a).unwrap().pose().root_position;
     assert!(p1.y > 0.8, "pelvis at {} m", p1.y);
-    assert!(p0.distance(p1) > 0.3, "not walking: {} m in 0.5 s", p0.distance(p1));
+    assert!(
+        p0.distance(p1) > 0.3,
+        "not walking: {} m in 0.5 s",
+        p0.distance(p1)
+    );
 }
 
 #[test]
@@ -124,13 +144,20 @@ fn a_repeat_hit_restarts_the_reaction_from_the_current_motion() {
     stage.throw_at(a, &side).unwrap();
     let (events, jump) = run(&mut stage, a, 5.0);
     assert!(
-        position(&events, |e| matches!(e, EventKind::Contact { rehit: true, .. })).is_some(),
+        position(&events, |e| matches!(
+            e,
+            EventKind::Contact { rehit: true, .. }
+        ))
+        .is_some(),
         "{events:?}"
     );
     assert!(stage.stats().rehits >= 1);
     assert!(stage.stats().decisions >= 2);
     assert!(position(&events, |e| matches!(e, EventKind::BackToBase)).is_some());
-    assert!(jump < MAX_FRAME_JUMP_M, "a body jumped {jump} m in one frame");
+    assert!(
+        jump < MAX_FRAME_JUMP_M,
+        "a body jumped {jump} m in one frame"
+    );
 }
 
 #[test]
@@ -164,7 +191,10 @@ fn an_opponents_punch_hits_and_the_opponent_idles_after() {
         })
         .expect("the punch lands");
     assert!(
-        matches!(contact, Body::Chest | Body::Stomach | Body::Head | Body::UpperArmL | Body::UpperArmR),
+        matches!(
+            contact,
+            Body::Chest | Body::Stomach | Body::Head | Body::UpperArmL | Body::UpperArmR
+        ),
         "{contact:?}"
     );
     assert!(!opponent_hit, "the opponent reacted to its own punch");
@@ -179,7 +209,11 @@ fn busy_stage() -> (Stage, Vec<ActorId>) {
         .map(|k| {
             stage
                 .add_actor(&ActorSpec {
-                    base: if k == 1 { BaseKind::Idle } else { BaseKind::Walk },
+                    base: if k == 1 {
+                        BaseKind::Idle
+                    } else {
+                        BaseKind::Walk
+                    },
                     position: Vec3::new(k as f32 * 3.0, 0.0, 0.0),
                     heading: k as f32,
                     phase: 0.2 * k as f32,
@@ -195,9 +229,24 @@ fn busy_frame(stage: &mut Stage, ids: &[ActorId], frame: usize) -> u64 {
         5 => drop(stage.throw_at(ids[0], &Ball::default()).unwrap()),
         12 => drop(stage.throw_at(ids[1], &Ball::default()).unwrap()),
         20 => stage
-            .push(ids[2], Body::Chest, stage.actor(ids[2]).unwrap().bodies()[2].position, Vec3::new(30.0, 0.0, 0.0))
+            .push(
+                ids[2],
+                Body::Chest,
+                stage.actor(ids[2]).unwrap().bodies()[2].position,
+                Vec3::new(30.0, 0.0, 0.0),
+            )
             .unwrap(),
-        40 => drop(stage.throw_at(ids[0], &Ball { launch_azimuth: 120.0, ..Ball::default() }).unwrap()),
+        40 => drop(
+            stage
+                .throw_at(
+                    ids[0],
+                    &Ball {
+                        launch_azimuth: 120.0,
+                        ..Ball::default()
+                    },
+                )
+                .unwrap(),
+        ),
         _ => {}
     }
     stage.step(FRAME).unwrap();
@@ -222,7 +271,11 @@ fn the_same_inputs_give_the_same_bits_and_a_snapshot_replays_them() {
     }
     let mut replay = snapshot.unwrap();
     for (k, f) in (31..120).enumerate() {
-        assert_eq!(busy_frame(&mut replay, &ids, f), after[k], "replayed frame {f}");
+        assert_eq!(
+            busy_frame(&mut replay, &ids, f),
+            after[k],
+            "replayed frame {f}"
+        );
     }
     assert!(a.stats().decisions >= 3);
 }
@@ -252,7 +305,10 @@ fn bad_input_is_a_typed_error_and_leaves_the_stage_untouched() {
     }
     let (hash, time, actors) = (stage.pose_hash(), stage.time(), stage.actors().len());
     for dt in [f32::NAN, f32::INFINITY, -1.0, 0.0, 1e9] {
-        assert!(matches!(stage.step(dt), Err(RuntimeError::Input(_))), "dt {dt}");
+        assert!(
+            matches!(stage.step(dt), Err(RuntimeError::Input(_))),
+            "dt {dt}"
+        );
     }
     let ok = Throw {
         position: Vec3::new(0.0, 1.0, 4.0),
@@ -261,17 +317,35 @@ fn bad_input_is_a_typed_error_and_leaves_the_stage_untouched() {
         radius: 0.11,
     };
     let bad = [
-        Throw { position: Vec3::NAN, ..ok },
-        Throw { position: Vec3::splat(1e9), ..ok },
-        Throw { velocity: Vec3::new(f32::INFINITY, 0.0, 0.0), ..ok },
-        Throw { velocity: Vec3::new(1e5, 0.0, 0.0), ..ok },
+        Throw {
+            position: Vec3::NAN,
+            ..ok
+        },
+        Throw {
+            position: Vec3::splat(1e9),
+            ..ok
+        },
+        Throw {
+            velocity: Vec3::new(f32::INFINITY, 0.0, 0.0),
+            ..ok
+        },
+        Throw {
+            velocity: Vec3::new(1e5, 0.0, 0.0),
+            ..ok
+        },
         Throw { mass: 0.0, ..ok },
-        Throw { mass: f32::NAN, ..ok },
+        Throw {
+            mass: f32::NAN,
+            ..ok
+        },
         Throw { mass: 1e6, ..ok },
         Throw { radius: -1.0, ..ok },
     ];
     for t in bad {
-        assert!(matches!(stage.throw(&t), Err(RuntimeError::Input(_))), "{t:?}");
+        assert!(
+            matches!(stage.throw(&t), Err(RuntimeError::Input(_))),
+            "{t:?}"
+        );
     }
     let p = Vec3::new(0.0, 1.0, 0.0);
     for (point, impulse) in [
@@ -279,24 +353,70 @@ fn bad_input_is_a_typed_error_and_leaves_the_stage_untouched() {
         (p, Vec3::NAN),
         (p, Vec3::new(1e7, 0.0, 0.0)),
     ] {
-        assert!(matches!(stage.push(ids[0], Body::Chest, point, impulse), Err(RuntimeError::Input(_))));
+        assert!(matches!(
+            stage.push(ids[0], Body::Chest, point, impulse),
+            Err(RuntimeError::Input(_))
+        ));
     }
-    assert!(stage.throw_at(ids[0], &Ball { speed: f32::NAN, ..Ball::default() }).is_err());
+    assert!(
+        stage
+            .throw_at(
+                ids[0],
+                &Ball {
+                    speed: f32::NAN,
+                    ..Ball::default()
+                }
+            )
+            .is_err()
+    );
     let ghost = ActorId(9999);
-    assert_eq!(stage.actor(ghost).err(), Some(RuntimeError::UnknownActor(9999)));
-    assert!(matches!(stage.push(ghost, Body::Chest, p, Vec3::X), Err(RuntimeError::UnknownActor(_))));
-    assert!(matches!(stage.remove_actor(ghost), Err(RuntimeError::UnknownActor(_))));
-    assert!(matches!(stage.throw_at(ghost, &Ball::default()), Err(RuntimeError::UnknownActor(_))));
-    assert!(matches!(stage.add_opponent(ghost, &Opponent::default()), Err(RuntimeError::UnknownActor(_))));
+    assert_eq!(
+        stage.actor(ghost).err(),
+        Some(RuntimeError::UnknownActor(9999))
+    );
+    assert!(matches!(
+        stage.push(ghost, Body::Chest, p, Vec3::X),
+        Err(RuntimeError::UnknownActor(_))
+    ));
+    assert!(matches!(
+        stage.remove_actor(ghost),
+        Err(RuntimeError::UnknownActor(_))
+    ));
+    assert!(matches!(
+        stage.throw_at(ghost, &Ball::default()),
+        Err(RuntimeError::UnknownActor(_))
+    ));
+    assert!(matches!(
+        stage.add_opponent(ghost, &Opponent::default()),
+        Err(RuntimeError::UnknownActor(_))
+    ));
     for spec in [
-        ActorSpec { position: Vec3::NAN, ..ActorSpec::default() },
-        ActorSpec { heading: f32::INFINITY, ..ActorSpec::default() },
-        ActorSpec { phase: -1.0, ..ActorSpec::default() },
-        ActorSpec { phase: 1e4, ..ActorSpec::default() },
+        ActorSpec {
+            position: Vec3::NAN,
+            ..ActorSpec::default()
+        },
+        ActorSpec {
+            heading: f32::INFINITY,
+            ..ActorSpec::default()
+        },
+        ActorSpec {
+            phase: -1.0,
+            ..ActorSpec::default()
+        },
+        ActorSpec {
+            phase: 1e4,
+            ..ActorSpec::default()
+        },
     ] {
-        assert!(matches!(stage.add_actor(&spec), Err(RuntimeError::Input(_))), "{spec:?}");
+        assert!(
+            matches!(stage.add_actor(&spec), Err(RuntimeError::Input(_))),
+            "{spec:?}"
+        );
     }
-    assert_eq!((stage.pose_hash(), stage.time(), stage.actors().len()), (hash, time, actors));
+    assert_eq!(
+        (stage.pose_hash(), stage.time(), stage.actors().len()),
+        (hash, time, actors)
+    );
 }
 
 #[test]
@@ -308,7 +428,10 @@ fn a_long_frame_is_split_and_capped_and_the_cap_is_reported() {
     assert_eq!(report.substeps, max);
     // What was stepped and what was dropped make up the frame, to within the step carried on.
     let accounted = report.dropped_s + (max as f64) * dt as f64;
-    assert!(accounted <= 1.0 && accounted > 1.0 - dt as f64, "{report:?}");
+    assert!(
+        accounted <= 1.0 && accounted > 1.0 - dt as f64,
+        "{report:?}"
+    );
     // An uneven frame carries its remainder: 2.5 steps, then 1.5 + the carried half.
     let (mut stage, _) = busy_stage();
     let a = stage.step(2.5 * dt).unwrap().substeps;

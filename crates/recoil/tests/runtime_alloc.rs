@@ -11,8 +11,8 @@ use recoil::library::BaseKind;
 use recoil::physics::Ball;
 use recoil::runtime::{ActorSpec, EventKind, Reactor, Stage};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::Arc;
 use std::cell::Cell;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 struct Counting;
@@ -67,7 +67,11 @@ fn stepping_reacting_actors_allocates_nothing_after_warm_up() {
         .map(|k| {
             stage
                 .add_actor(&ActorSpec {
-                    base: if k % 2 == 0 { BaseKind::Walk } else { BaseKind::Idle },
+                    base: if k % 2 == 0 {
+                        BaseKind::Walk
+                    } else {
+                        BaseKind::Idle
+                    },
                     position: Vec3::new(k as f32 * 4.0, 0.0, 0.0),
                     heading: 0.5 * k as f32,
                     phase: 0.1 * k as f32,
@@ -101,10 +105,12 @@ fn stepping_reacting_actors_allocates_nothing_after_warm_up() {
         COUNTING.store(true, Ordering::Relaxed);
         stage.step(frame).unwrap();
         COUNTING.store(false, Ordering::Relaxed);
-        let hit = stage
-            .events()
-            .iter()
-            .any(|e| matches!(e.kind, EventKind::Contact { .. } | EventKind::Decided { .. }));
+        let hit = stage.events().iter().any(|e| {
+            matches!(
+                e.kind,
+                EventKind::Contact { .. } | EventKind::Decided { .. }
+            )
+        });
         if !hit {
             own += OWN.load(Ordering::Relaxed) - o;
             engine += ENGINE.load(Ordering::Relaxed) - e;

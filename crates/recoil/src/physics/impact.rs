@@ -3,7 +3,7 @@
 
 use crate::character::Body;
 use crate::motion::HeadingFrame;
-use crate::physics::ragdoll::{GROUP_GROUND, GROUP_RAGDOLL, GROUP_STRIKER, Owner, World, WorldState};
+use crate::physics::ragdoll::{GROUP_GROUND, GROUP_RAGDOLL, GROUP_STRIKER, Owner, WorldState};
 use glam::Vec3;
 use rapier3d::parry::query::ShapeCastOptions;
 use rapier3d::prelude::*;
@@ -270,58 +270,8 @@ pub fn ball_cast(
         .map(|(collider, _)| collider)
 }
 
-/// The ragdoll body the ball will touch within `horizon` seconds at its current velocity, if any.
-pub fn ball_will_hit(world: &World, ball: &BallHandle, horizon: f32) -> Option<Body> {
-    let collider = ball_cast(&ragdoll_query(&world.state), &world.state, ball, horizon)?;
-    body_of_collider(world, collider)
-}
-
 impl Ball {
     fn shape(radius: f32) -> rapier3d::parry::shape::Ball {
         rapier3d::parry::shape::Ball::new(radius)
     }
-}
-
-/// Which ragdoll body a collider belongs to.
-pub fn body_of_collider(world: &World, collider: ColliderHandle) -> Option<Body> {
-    world
-        .ragdoll
-        .colliders
-        .iter()
-        .position(|c| *c == collider)
-        .and_then(Body::from_index)
-}
-
-/// Total contact impulse (N·s) the ball exchanged with the ragdoll in the last step, and the
-/// body with the largest share.
-pub fn ball_contact(world: &World, ball: &BallHandle) -> (f32, Option<Body>) {
-    strike_contact(world, &[ball.collider])
-}
-
-/// Total contact impulse (N·s) between `strikers` and the ragdoll in the last step, and the
-/// ragdoll body with the largest share.
-pub fn strike_contact(world: &World, strikers: &[ColliderHandle]) -> (f32, Option<Body>) {
-    strike_contact_in(&world.state, &world.ragdoll.colliders, strikers)
-}
-
-/// [`strike_contact`] for any ragdoll's `colliders` in a world state.
-pub fn strike_contact_in(
-    state: &WorldState,
-    colliders: &[ColliderHandle],
-    strikers: &[ColliderHandle],
-) -> (f32, Option<Body>) {
-    let mut total = 0.0;
-    let mut best = (0.0f32, None);
-    for striker in strikers {
-        for (i, body) in colliders.iter().enumerate() {
-            if let Some(pair) = state.narrow_phase.contact_pair(*striker, *body) {
-                let impulse = pair.total_impulse_magnitude();
-                total += impulse;
-                if impulse > best.0 {
-                    best = (impulse, Body::from_index(i));
-                }
-            }
-        }
-    }
-    (total, best.1)
 }

@@ -1,5 +1,5 @@
-//! Physics: the ragdoll in a rapier world, inertia-scaled PD servos, impacts (a thrown ball, an opponent's punch)
-//! and the simulation track. See the crate's [conventions](crate#conventions); rapier's own
+//! Physics: the ragdoll in a rapier world, inertia-scaled PD servos, impacts (a thrown ball, an
+//! opponent's punch), scenarios and the simulation track. See the crate's [conventions](crate#conventions); rapier's own
 //! types stay inside this module.
 
 pub mod controller;
@@ -13,5 +13,5 @@ pub use controller::{Controller, ControllerConfig, Gains};
 pub use impact::{Ball, ScenarioError};
 pub use opponent::Opponent;
 pub use ragdoll::{PhysicsConfig, World, WorldState};
-pub use simulate::{Impact, Scenario, Simulation, SimulationConfig, SimulationError, simulate};
+pub use simulate::{Impact, Scenario, Simulation};
 pub use track::{Track, TrackFrame};

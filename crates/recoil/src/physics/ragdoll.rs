@@ -38,7 +38,9 @@ impl Owner {
     /// The `user_data` value that encodes this owner.
     pub fn user_data(self) -> u128 {
         match self {
-            Owner::Ragdoll { tag, body } => OWNER_RAGDOLL | (tag as u128) << 8 | body.index() as u128,
+            Owner::Ragdoll { tag, body } => {
+                OWNER_RAGDOLL | (tag as u128) << 8 | body.index() as u128
+            }
             Owner::Striker(i) => OWNER_STRIKER | i as u128,
             Owner::Other => 0,
         }
@@ -88,7 +90,10 @@ impl PhysicsHooks for RagdollHooks {
             h.and_then(|h| context.bodies.get(h))
                 .is_some_and(|b| b.is_kinematic())
         };
-        let (k1, k2) = (kinematic(context.rigid_body1), kinematic(context.rigid_body2));
+        let (k1, k2) = (
+            kinematic(context.rigid_body1),
+            kinematic(context.rigid_body2),
+        );
         let pushes = (k1 && d1 & STRIKING != 0) || (k2 && d2 & STRIKING != 0);
         if k1 != k2 && !pushes {
             return Some(SolverFlags::empty());

@@ -4,8 +4,8 @@
 use crate::character::{BODY_COUNT, Body, Character};
 use crate::motion::{BodyTransform, BodyVelocity, Clip, ClipError, Pose};
 use crate::physics::ragdoll::{Ragdoll, World, WorldState};
-use rapier3d::prelude::ColliderHandle;
 use glam::Vec3;
+use rapier3d::prelude::ColliderHandle;
 
 /// One recorded frame (world frame, metres, m/s, rad/s).
 #[derive(Clone, Debug, PartialEq)]
@@ -24,13 +24,11 @@ pub struct TrackFrame {
     pub pose: Pose,
 }
 
-/// Frames from contact on, at `fps`, plus (optionally) a world snapshot at each frame.
+/// Frames from contact on, at `fps`.
 #[derive(Clone, Default)]
 pub struct Track {
     pub fps: f32,
     pub frames: Vec<TrackFrame>,
-    /// World state at each frame, to rewind to ([`World::restore`]); empty unless asked for.
-    pub snapshots: Vec<WorldState>,
 }
 
 impl TrackFrame {
@@ -94,7 +92,6 @@ impl std::fmt::Debug for Track {
         f.debug_struct("Track")
             .field("fps", &self.fps)
             .field("frames", &self.frames.len())
-            .field("snapshots", &self.snapshots.len())
             .finish()
     }
 }

@@ -3,8 +3,6 @@
 //! fm − (fs − f); from fs on, the clip itself.
 
 use crate::motion::{Clip, Pose};
-use crate::physics::controller::ControllerConfig;
-use crate::physics::simulate::TargetPlan;
 use crate::response::blend::eased;
 
 /// Lookahead targets toward one aligned clip. Frames are simulation frames after contact at
@@ -19,11 +17,8 @@ pub struct Lookahead<'a> {
     /// The alignment: simulation frame fs lines up with clip frame fm.
     pub fs: f32,
     pub fm: f32,
-    /// Frames per second of the simulation track.
-    pub fps: f32,
     /// Shortest ramp from the held pose to the clip, frames.
     pub ramp_frames: f32,
-    pub gains: ControllerConfig,
 }
 
 impl Lookahead<'_> {
@@ -34,19 +29,5 @@ impl Lookahead<'_> {
         // instant must not yank the servos onto the clip within a frame.
         let span = (self.fs - self.decision).max(self.ramp_frames);
         eased(&self.held, &clip_pose, (f - self.decision) / span)
-    }
-}
-
-impl TargetPlan for Lookahead<'_> {
-    fn start(&self) -> f32 {
-        self.decision / self.fps
-    }
-
-    fn gains(&self) -> &ControllerConfig {
-        &self.gains
-    }
-
-    fn target(&self, t: f32) -> Pose {
-        self.target_at_frame(t * self.fps)
     }
 }

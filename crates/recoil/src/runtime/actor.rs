@@ -122,8 +122,10 @@ pub(crate) struct Plan {
     pub place: Option<GroundTransform>,
 }
 
-/// How the actor moves now.
+/// How the actor moves now. (One per actor, inline: boxing the larger variant would allocate
+/// at every hit for no gain.)
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum Mode {
     Kinematic {
         play: Playback,
@@ -202,6 +204,8 @@ pub struct Actor {
     pub(crate) last_striker: Option<(u64, f64)>,
     /// Hit since it last was on its base motion.
     pub(crate) reacting: bool,
+    /// Contact impulse from strikers (balls, other actors) since it was last read, N·s.
+    pub(crate) contact_impulse: f32,
     /// The look-ahead simulation of the current hit.
     pub(crate) foresight: Option<Box<Foresight>>,
     /// What hit it, to copy into a look-ahead world made at the start of the next step (so a
@@ -325,6 +329,7 @@ impl Actor {
         self.state = ActorState::Ragdoll;
         self.foresight = None;
         self.pending = Some(striker);
+        self.contact_impulse = 0.0;
         self.track.clear();
         self.track.push(TrackFrame::record_ragdoll(
             state,
@@ -346,6 +351,9 @@ impl Actor {
         let Some(striker) = self.pending.take() else {
             return;
         };
+        if !reactor.config.decide {
+            return;
+        }
         let Mode::Dynamic { held, .. } = self.mode else {
             return;
         };
@@ -409,10 +417,7 @@ impl Actor {
             } else {
                 if f >= plan.fs && plan.place.is_none() {
                     let raw = entry.clip.sample_frame(plan.fm);
-                    plan.place = Some(GroundTransform::between(
-                        anchor(&self.pose),
-                        anchor(&raw),
-                    ));
+                    plan.place = Some(GroundTransform::between(anchor(&self.pose), anchor(&raw)));
                     self.state = ActorState::Blend;
                     self.mode = Mode::Dynamic {
                         contact,
@@ -427,9 +432,7 @@ impl Actor {
                     decision: plan.decision,
                     fs: plan.fs,
                     fm: plan.fm,
-                    fps,
                     ramp_frames: window,
-                    gains: reactor.config.lookahead_gains,
                 };
                 let target = look.target_at_frame(f);
                 let next = look.target_at_frame(f + dt * fps);
@@ -587,7 +590,9 @@ impl Actor {
             return false;
         }
         let next = self.track.len() as f32 / fps;
-        if since + 0.5 * dt >= next {
+        // The live track feeds the decision's features: it ends at the decision instant (a
+        // stage that never decides records no more than that either).
+        if since + 0.5 * dt >= next && next <= reactor.config.decision_s + 0.5 / fps {
             self.track.push(TrackFrame::record_ragdoll(
                 state,
                 &self.ragdoll,
@@ -597,7 +602,7 @@ impl Actor {
                 0.0,
             ));
         }
-        since + 0.5 * dt >= reactor.config.decision_s
+        reactor.config.decide && since + 0.5 * dt >= reactor.config.decision_s
     }
 
     /// Applies a decision made now (`now`, stage time): the lookahead steers toward it.

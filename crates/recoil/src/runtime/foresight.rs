@@ -6,8 +6,7 @@
 
 use crate::character::{BODY_COUNT, Character};
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
-use crate::physics::impact::{spawn_ball, strike_contact_in};
-use crate::physics::simulate::IMPACT_WINDOW_S;
+use crate::physics::impact::spawn_ball;
 use crate::physics::ragdoll::{
     Owner, PhysicsConfig, Ragdoll, WorldState, empty_state, insert_ground, insert_ragdoll,
     step_state,
@@ -47,10 +46,6 @@ pub struct Foresight {
     pub track: Track,
     steps: u32,
     total_steps: u32,
-    /// The striker copy's colliders.
-    strikers: Vec<ColliderHandle>,
-    /// Contact impulse striker ↔ character over the first [`IMPACT_WINDOW_S`], N·s.
-    pub impulse_ns: f32,
 }
 
 impl Clone for Foresight {
@@ -67,8 +62,6 @@ impl Clone for Foresight {
             track: self.track.clone(),
             steps: self.steps,
             total_steps: self.total_steps,
-            strikers: self.strikers.clone(),
-            impulse_ns: self.impulse_ns,
         }
     }
 }
@@ -106,7 +99,6 @@ impl Foresight {
         reactor
             .pass1_controller()
             .drive(&mut state, &ragdoll, held, None);
-        let mut strikers = Vec::new();
         let striker = match striker {
             StrikerCopy::None => None,
             StrikerCopy::Ball {
@@ -115,7 +107,7 @@ impl Foresight {
                 mass,
                 radius,
             } => {
-                let ball = spawn_ball(
+                spawn_ball(
                     &mut state,
                     mass,
                     radius,
@@ -123,14 +115,12 @@ impl Foresight {
                     velocity,
                     Owner::Striker(0),
                 );
-                strikers.push(ball.collider);
                 None
             }
             StrikerCopy::Actor(play) => {
                 let pose = play.pose(reactor);
                 let copy = insert_ragdoll(&mut state, c, &pose, physics, 1);
                 copy.set_striking(&mut state, matches!(play.motion, MotionRef::Opponent(_)));
-                strikers.extend_from_slice(&copy.colliders);
                 Some((copy, play))
             }
         };
@@ -140,7 +130,6 @@ impl Foresight {
         let mut track = Track {
             fps,
             frames: Vec::with_capacity((reactor.track_s() * fps) as usize + 2),
-            snapshots: Vec::new(),
         };
         track.frames.push(TrackFrame::record_ragdoll(
             &state, &ragdoll, ground, c, 0.0, 0.0,
@@ -156,8 +145,6 @@ impl Foresight {
             track,
             steps: 0,
             total_steps,
-            strikers,
-            impulse_ns: 0.0,
         }
     }
 
@@ -181,13 +168,15 @@ impl Foresight {
                 let transforms = forward_kinematics(c, &p.pose(reactor));
                 ragdoll.set_kinematic_targets(&mut self.state, &transforms);
             }
-            step_state(&mut self.pipeline, &self.params, self.gravity, &mut self.state);
+            step_state(
+                &mut self.pipeline,
+                &self.params,
+                self.gravity,
+                &mut self.state,
+            );
             self.steps += 1;
             let since = self.steps as f32 * dt;
-            if since <= IMPACT_WINDOW_S + 0.5 * dt {
-                self.impulse_ns +=
-                    strike_contact_in(&self.state, &self.ragdoll.colliders, &self.strikers).0;
-            }
+
             let next = self.track.frames.len() as f32 / fps;
             if since + 0.5 * dt >= next {
                 self.track.frames.push(TrackFrame::record_ragdoll(

@@ -49,7 +49,7 @@ pub use reactor::{
     Decision, DecisionTimings, DecisionTrack, DefaultSelector, Exit, MotionRef, Reactor,
     ReactorConfig,
 };
-pub use stage::{ActorSpec, BallId, StageStats, Stage, StepReport, Throw};
+pub use stage::{ActorSpec, BallId, Stage, StageStats, StepReport, Throw};
 
 use crate::library::BaseKind;
 use crate::physics::impact::ScenarioError;

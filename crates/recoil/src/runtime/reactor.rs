@@ -7,7 +7,6 @@ use crate::library::{BaseKind, Library};
 use crate::motion::{Clip, Pose};
 use crate::physics::controller::{Controller, ControllerConfig};
 use crate::physics::ragdoll::PhysicsConfig;
-use crate::runtime::foresight::Foresight;
 use crate::physics::track::{Track, TrackFrame};
 use crate::response::align::{
     Alignment, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
@@ -16,6 +15,7 @@ use crate::response::classify::{ClassifierSelector, default_model, svm::SvmModel
 use crate::response::features::FeatureLayout;
 use crate::response::select::Selector;
 use crate::runtime::RuntimeError;
+use crate::runtime::foresight::Foresight;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -69,6 +69,9 @@ pub struct ReactorConfig {
     pub foresight_rate_hz: f32,
     /// Keep each actor's latest decision track (offline: labelling, benchmarks, pictures).
     pub keep_decision_tracks: bool,
+    /// Decide and react after a contact; off, a hit actor stays a ragdoll with the pass-1
+    /// servos (a physics-only stage: `recoil simulate`, `recoil stress`).
+    pub decide: bool,
 }
 
 /// Default decision instant, s (the paper records features 0–0.2 s after contact).
@@ -129,6 +132,7 @@ impl Default for ReactorConfig {
             foresight_steps_per_step: DEFAULT_FORESIGHT_STEPS_PER_STEP,
             foresight_rate_hz: DEFAULT_FORESIGHT_RATE_HZ,
             keep_decision_tracks: false,
+            decide: true,
         }
     }
 }
@@ -174,9 +178,7 @@ pub struct Decision {
     pub votes: Vec<(usize, f32)>,
     /// The exhaustive optimum over every entry ([`ReactorConfig::with_exhaustive`]).
     pub exhaustive: Option<Alignment>,
-    /// Contact impulse of the hit over its first 0.1 s (in the look-ahead world), N·s; 0 for
-    /// a push.
-    pub impulse_ns: f32,
+
     /// Milliseconds per stage of the decision.
     pub timings: DecisionTimings,
 }
@@ -386,8 +388,8 @@ impl Reactor {
             .ok_or(RuntimeError::NoBaseMotion(kind))
     }
 
-    /// Where `m` hands over when it ends, for an actor whose base motion is `base` (`None`:
-    /// a base motion loops, see [`Reactor::loop_point`]).
+    /// Where `m` hands over when it ends, for an actor whose base motion is `base` (a base
+    /// motion hands over to itself: its loop point).
     pub fn exit(&self, m: MotionRef, base: usize) -> Exit {
         match m {
             MotionRef::Base(b) => self.loops[b],
@@ -441,7 +443,6 @@ impl Reactor {
         let live_track = Track {
             fps,
             frames: live.to_vec(),
-            snapshots: Vec::new(),
         };
         let features = self.config.features.extract(&live_track)?;
         timings.features = ms(t);
@@ -480,7 +481,6 @@ impl Reactor {
                 error: best.error,
                 votes: selection.votes,
                 exhaustive,
-                impulse_ns: foresight.impulse_ns,
                 timings,
             },
             DecisionTrack {

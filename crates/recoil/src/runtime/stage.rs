@@ -13,6 +13,8 @@ use crate::physics::opponent::{Opponent, PunchPlacement, punch_placement};
 use crate::physics::ragdoll::{
     Owner, WorldState, empty_state, insert_ground, insert_ragdoll, step_state,
 };
+use crate::physics::simulate::{Health, check_health};
+use crate::physics::track::TrackFrame;
 use crate::response::align::GroundTransform;
 use crate::runtime::RuntimeError;
 use crate::runtime::actor::{Actor, ActorId, ActorState, Event, EventKind, Mode, Playback, anchor};
@@ -147,7 +149,11 @@ fn check_point(field: &'static str, p: Vec3) -> Result<(), RuntimeError> {
     Ok(check_range(field, p.z, &range)?)
 }
 
-fn check_vector(field: &'static str, v: Vec3, range: &RangeInclusive<f32>) -> Result<(), RuntimeError> {
+fn check_vector(
+    field: &'static str,
+    v: Vec3,
+    range: &RangeInclusive<f32>,
+) -> Result<(), RuntimeError> {
     check_point(field, v)?;
     Ok(check_range(field, v.length(), range)?)
 }
@@ -288,13 +294,13 @@ impl Stage {
             c,
             clip,
             opponent,
-            |t| forward_kinematics(c, &predicted(t))[body]
-                .transform_point(c.mass_properties[body].center_of_mass),
+            |t| {
+                forward_kinematics(c, &predicted(t))[body]
+                    .transform_point(c.mass_properties[body].center_of_mass)
+            },
             |t| anchor(&predicted(t)).1,
         );
-        let base = r
-            .base_index(BaseKind::Idle)
-            .unwrap_or(self.actors[i].base);
+        let base = r.base_index(BaseKind::Idle).unwrap_or(self.actors[i].base);
         let play = Playback {
             motion: MotionRef::Opponent(0),
             frame: 0.0,
@@ -353,6 +359,7 @@ impl Stage {
             reacting: false,
             foresight: None,
             pending: None,
+            contact_impulse: 0.0,
         });
         id
     }
@@ -410,9 +417,8 @@ impl Stage {
         let aim = |t: f32| {
             let mut p = forward_kinematics(c, &self.predict(i, t))[body]
                 .transform_point(c.mass_properties[body].center_of_mass);
-            p.y = p
-                .y
-                .max(ball.radius * crate::physics::simulate::AIM_ABOVE_GROUND_RADII);
+            p.y =
+                p.y.max(ball.radius * crate::physics::simulate::AIM_ABOVE_GROUND_RADII);
             p
         };
         let (position, velocity, _) = ball.launch(&heading, r.config.physics.gravity, aim);
@@ -649,16 +655,14 @@ impl Stage {
     /// touching simulated characters hard enough (see [`crate::runtime::ReactorConfig`]).
     fn scan_contacts(&mut self, now: f64, cooldown: f64) {
         let threshold = self.reactor.config.hit_impulse_ns;
-        let find = |actors: &[Actor], tag: u32| {
-            actors
-                .binary_search_by_key(&ActorId(tag), |a| a.id)
-                .ok()
-        };
+        let find =
+            |actors: &[Actor], tag: u32| actors.binary_search_by_key(&ActorId(tag), |a| a.id).ok();
         for pair in self.state.narrow_phase.contact_pairs() {
             if !pair.has_any_active_contact() {
                 continue;
             }
-            let owner = |h: ColliderHandle| Owner::from_user_data(self.state.colliders[h].user_data);
+            let owner =
+                |h: ColliderHandle| Owner::from_user_data(self.state.colliders[h].user_data);
             let impulse = pair.total_impulse_magnitude();
             match (owner(pair.collider1), owner(pair.collider2)) {
                 (Owner::Ragdoll { tag: a, body: ba }, Owner::Ragdoll { tag: b, body: bb }) => {
@@ -671,16 +675,16 @@ impl Stage {
                     let (hit_x, hit_y) = if kx && ky {
                         // Two characters playing motion touch only when one strikes: the hit
                         // starts from its upper body (a step that brushes a foot is not one).
-                        let (sx, sy) = (
-                            x.is_striker() && !is_leg(ba),
-                            y.is_striker() && !is_leg(bb),
-                        );
+                        let (sx, sy) =
+                            (x.is_striker() && !is_leg(ba), y.is_striker() && !is_leg(bb));
                         (sy && !x.is_striker(), sx && !y.is_striker())
                     } else {
                         // A striking character pushing a simulated one is the hit, not hit.
                         let hard = impulse > threshold;
                         (kx && hard && !x.is_striker(), ky && hard && !y.is_striker())
                     };
+                    self.actors[ia].contact_impulse += impulse;
+                    self.actors[ib].contact_impulse += impulse;
                     if hit_x {
                         self.hits.push((ia, ba, b as u64));
                     }
@@ -708,6 +712,7 @@ impl Stage {
                     } else {
                         speed >= self.reactor.config.min_hit_speed
                     };
+                    self.actors[i].contact_impulse += impulse;
                     if hit {
                         self.hits.push((i, body, key));
                     }
@@ -766,13 +771,54 @@ impl Stage {
                     }
                 });
         }
-        match self.actors.binary_search_by_key(&ActorId(key as u32), |a| a.id) {
+        match self
+            .actors
+            .binary_search_by_key(&ActorId(key as u32), |a| a.id)
+        {
             Ok(j) => match self.actors[j].mode {
                 Mode::Kinematic { play, .. } => StrikerCopy::Actor(play),
                 Mode::Dynamic { .. } => StrikerCopy::None,
             },
             Err(_) => StrikerCopy::None,
         }
+    }
+
+    /// The contact impulse strikers (balls, other actors) gave actor `id` since the last call
+    /// (or its last hit), N·s.
+    pub fn take_contact_impulse(&mut self, id: ActorId) -> Result<f32, RuntimeError> {
+        let i = self.index(id)?;
+        Ok(std::mem::take(&mut self.actors[i].contact_impulse))
+    }
+
+    /// A track frame of actor `id`'s bodies now (for offline diagnostics), stamped `time` and
+    /// `contact_impulse`.
+    pub fn record(
+        &self,
+        id: ActorId,
+        time: f32,
+        contact_impulse: f32,
+    ) -> Result<TrackFrame, RuntimeError> {
+        let a = &self.actors[self.index(id)?];
+        Ok(TrackFrame::record_ragdoll(
+            &self.state,
+            &a.ragdoll,
+            self.ground,
+            &self.reactor.library.character,
+            time,
+            contact_impulse,
+        ))
+    }
+
+    /// Updates `health` from actor `id`'s bodies now.
+    pub fn check_health(&self, id: ActorId, health: &mut Health) -> Result<(), RuntimeError> {
+        let a = &self.actors[self.index(id)?];
+        check_health(
+            &self.state,
+            &a.ragdoll,
+            &self.reactor.library.character,
+            health,
+        );
+        Ok(())
     }
 
     /// A hash of every actor's id and pose bits now (FNV-1a).

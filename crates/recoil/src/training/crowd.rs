@@ -120,7 +120,9 @@ pub fn crowd(
         };
         let duration = stage
             .reactor()
-            .clip(crate::runtime::MotionRef::Base(stage.reactor().base_index(base)?))
+            .clip(crate::runtime::MotionRef::Base(
+                stage.reactor().base_index(base)?,
+            ))
             .duration();
         ids.push(stage.add_actor(&ActorSpec {
             base,
@@ -158,8 +160,8 @@ pub fn crowd(
                 let a = stage.actor(id)?;
                 let point = a.bodies()[body.index()].position;
                 let angle = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
-                let impulse = Vec3::new(angle.sin(), 0.1, angle.cos())
-                    * rng.random_range(PUSH_IMPULSE_NS);
+                let impulse =
+                    Vec3::new(angle.sin(), 0.1, angle.cos()) * rng.random_range(PUSH_IMPULSE_NS);
                 stage.push(id, body, point, impulse)?;
             } else {
                 let ball = Ball {
@@ -176,7 +178,11 @@ pub fn crowd(
         stage.step(dt)?;
         frame_ms.push(t.elapsed().as_secs_f64() * 1000.0);
         for e in stage.events() {
-            if std::env::var("RECOIL_DEBUG").is_ok() && (e.actor.0 == 1 || e.actor.0 == 2 || e.actor.0 == 6) { eprintln!("DEBUG ev {:.3} {} {:?}", e.time, e.actor.0, e.kind); }
+            if std::env::var("RECOIL_DEBUG").is_ok()
+                && (e.actor.0 == 1 || e.actor.0 == 2 || e.actor.0 == 6)
+            {
+                eprintln!("DEBUG ev {:.3} {} {:?}", e.time, e.actor.0, e.kind);
+            }
             if let EventKind::Decided { spike_ms, .. } = e.kind {
                 hit_ms.push(spike_ms as f64);
             }
@@ -184,7 +190,16 @@ pub fn crowd(
         for (k, a) in stage.actors().iter().enumerate() {
             let (finite, calm) = stage.body_health(a, EXPLOSION_SPEED);
             nan[k] |= !finite;
-            if !calm && !exploded[k] { eprintln!("DEBUG explode actor {} state {:?} t {:.3} playing {:?} {:?}", a.id().0, a.state(), stage.time(), a.playing(), a.bodies()[0].position); }
+            if !calm && !exploded[k] {
+                eprintln!(
+                    "DEBUG explode actor {} state {:?} t {:.3} playing {:?} {:?}",
+                    a.id().0,
+                    a.state(),
+                    stage.time(),
+                    a.playing(),
+                    a.bodies()[0].position
+                );
+            }
             exploded[k] |= !calm;
             reacting += u64::from(a.state() != crate::runtime::ActorState::Mocap);
         }

@@ -6,8 +6,8 @@
 use crate::library::Library;
 use crate::response::classify::Classifier;
 use crate::response::features::FeatureLayout;
-use crate::training::respond::Labelled;
 use crate::training::dataset::Dataset;
+use crate::training::respond::Labelled;
 use serde::Serialize;
 use std::collections::BTreeMap;
 

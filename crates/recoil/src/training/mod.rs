@@ -4,6 +4,6 @@
 
 pub mod crowd;
 pub mod dataset;
-pub mod respond;
 pub mod evaluate;
+pub mod respond;
 pub mod scenario;

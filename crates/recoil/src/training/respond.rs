@@ -7,7 +7,10 @@ use crate::character::{Body, Shape};
 use crate::library::{Library, Strategy};
 use crate::motion::{Clip, ClipError, Pose, forward_kinematics};
 use crate::physics::impact::MAX_FLIGHT_S;
-use crate::physics::simulate::{Impact, ImpactInfo, MISS_GRACE_S, Scenario};
+use crate::physics::simulate::{
+    Health, IMPACT_WINDOW_S, Impact, ImpactInfo, MISS_GRACE_S, Scenario, Simulation, StressReport,
+};
+use crate::physics::track::Track;
 use crate::response::Selector;
 use crate::response::align::Alignment;
 use crate::runtime::{
@@ -126,7 +129,11 @@ impl Labelled {
 
 /// D of a choice over D of the optimum, minus one (0 when the optimum is a perfect match).
 pub fn regret(chosen: f32, optimum: f32) -> f32 {
-    if optimum > 0.0 { chosen / optimum - 1.0 } else { 0.0 }
+    if optimum > 0.0 {
+        chosen / optimum - 1.0
+    } else {
+        0.0
+    }
 }
 
 /// One scenario of the Table 1 measurement ([`Responder::compare_searches`]).
@@ -144,8 +151,10 @@ pub struct SearchComparison {
 }
 
 /// How long a scenario is played.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum Until {
+    /// This long after contact, s.
+    Seconds(f32),
     /// The decision is made.
     Decided,
     /// The reaction clip plays.
@@ -177,6 +186,26 @@ struct Played {
     blend: (Option<usize>, Option<usize>),
     /// Wall-clock from contact to the clip's start, ms.
     response_ms: f64,
+    /// Track frames from contact on (when asked for), and the contact impulse of each frame.
+    track_frames: Vec<crate::physics::track::TrackFrame>,
+    impulses: Vec<f32>,
+    health: crate::physics::simulate::Health,
+    steps: u64,
+    simulated_s: f64,
+}
+
+impl Played {
+    /// Where and how hard the striker hit: the contact, and its impulse over the first
+    /// [`IMPACT_WINDOW_S`] after it.
+    fn impact(&self, fps: f32) -> Option<ImpactInfo> {
+        let (time_s, body) = self.contact?;
+        let frames = (IMPACT_WINDOW_S * fps).round() as usize + 1;
+        Some(ImpactInfo {
+            time_s,
+            body,
+            impulse_ns: self.impulses.iter().take(frames).sum(),
+        })
+    }
 }
 
 impl Responder {
@@ -205,13 +234,57 @@ impl Responder {
         )
     }
 
+    /// A physics-only responder: a hit actor stays a ragdoll with the pass-1 servos (no
+    /// decision), for [`Responder::simulate`] and [`stress`].
+    pub fn ragdoll_only(library: Library) -> Result<Responder, ResponseError> {
+        Responder::new(
+            library,
+            Box::new(crate::response::AllEntries),
+            ReactorConfig {
+                decide: false,
+                ..ReactorConfig::default()
+            },
+        )
+    }
+
+    /// `scenario` simulated for `seconds` after contact (on a [`Responder::ragdoll_only`]
+    /// responder: pass 1 only): the base motion before, the track after, the health.
+    pub fn simulate(&self, scenario: &Scenario, seconds: f32) -> Result<Simulation, ResponseError> {
+        crate::physics::impact::check_range("seconds", seconds, &(0.0..=MAX_RESPONSE_S))
+            .map_err(RuntimeError::from)?;
+        let fps = self.reactor.fps();
+        let p = self.play(scenario, Until::Seconds(seconds), true)?;
+        let mut health = p.health;
+        if !health.lowest_point.is_finite() {
+            health.lowest_point = 0.0;
+        }
+        Ok(Simulation {
+            scenario: *scenario,
+            impact: p.impact(fps),
+            before: p.before,
+            striker_path: p.striker,
+            track: Track {
+                fps,
+                frames: p.track_frames,
+            },
+            health,
+            steps: p.steps as usize,
+            simulated_s: p.simulated_s as f32,
+        })
+    }
+
     /// The library.
     pub fn library(&self) -> &Library {
         &self.reactor.library
     }
 
     /// Plays `scenario` until `until`.
-    fn play(&self, scenario: &Scenario, until: Until) -> Result<Played, ResponseError> {
+    fn play(
+        &self,
+        scenario: &Scenario,
+        until: Until,
+        record: bool,
+    ) -> Result<Played, ResponseError> {
         let r = &self.reactor;
         let mut stage = Stage::new(Arc::clone(r));
         let base = r.base_index(scenario.base)?;
@@ -248,18 +321,35 @@ impl Responder {
             track: None,
             blend: (None, None),
             response_ms: 0.0,
+            track_frames: Vec::new(),
+            impulses: Vec::new(),
+            health: Health {
+                lowest_point: f32::INFINITY,
+                ..Health::default()
+            },
+            steps: 0,
+            simulated_s: 0.0,
         };
         let mut contact_wall = None;
         let mut tail = None;
+        // Physics steps one at a time, a frame every `per_frame` of them: frames fall at the
+        // clip rate from the start, and from the contact on at exact multiples of the frame
+        // time after it.
+        let h = stage.physics_dt();
+        let per_frame = ((1.0 / fps) / h).round().max(1.0) as u64;
+        let mut substeps = 0u64;
         loop {
-            stage.step(1.0 / fps)?;
+            stage.step(h)?;
+            substeps += 1;
             let a = stage.actor(actor)?;
             for e in stage.events().iter().filter(|e| e.actor == actor) {
+                // The frame to be recorded next.
                 let frame = p.after.len();
                 match e.kind {
                     EventKind::Contact { body, .. } if p.contact.is_none() => {
                         p.contact = Some((e.time as f32, body));
                         contact_wall = Some(Instant::now());
+                        substeps = 0;
                     }
                     EventKind::Decided { .. } if p.decision.is_none() => {
                         p.decision = a.decision().cloned();
@@ -276,15 +366,27 @@ impl Responder {
                     _ => {}
                 }
             }
-            let pose = *a.pose();
+            if !substeps.is_multiple_of(per_frame) {
+                continue;
+            }
+            let (pose, state) = (*a.pose(), a.state());
             if p.contact.is_some() {
+                let impulse = stage.take_contact_impulse(actor)?;
+                if record {
+                    let time = p.after.len() as f32 / fps;
+                    p.track_frames.push(stage.record(actor, time, impulse)?);
+                    stage.check_health(actor, &mut p.health)?;
+                }
+                p.impulses.push(impulse);
                 p.after.push(pose);
             } else {
                 p.before.push(pose);
             }
-            p.states.push(a.state());
+            p.states.push(state);
             p.striker.push(striker_shapes(&stage, opponent));
+            let since_contact = p.after.len() as f32 / fps;
             let done = match until {
+                Until::Seconds(s) => p.contact.is_some() && since_contact + 0.5 / fps >= s,
                 Until::Decided => p.decision.is_some(),
                 Until::ClipStarted => p.blend.1.is_some(),
                 Until::BackToBase => tail == Some(0),
@@ -292,26 +394,23 @@ impl Responder {
             if let Some(t) = &mut tail {
                 *t = t.saturating_sub(1);
             }
-            let since_contact = p.after.len() as f32 / fps;
             let waited = p.before.len() as f32 / fps;
             if done || since_contact > MAX_RESPONSE_S || (p.contact.is_none() && waited > deadline)
             {
                 break;
             }
         }
+        p.steps = stage.stats().steps;
+        p.simulated_s = stage.time();
         Ok(p)
     }
 
     /// The full response to `scenario`: contact, decision, lookahead, blend, clip, recovery.
     pub fn respond(&self, scenario: &Scenario) -> Result<Response, ResponseError> {
         let lib = self.library();
-        let p = self.play(scenario, Until::BackToBase)?;
+        let p = self.play(scenario, Until::BackToBase, false)?;
         let fps = self.reactor.fps();
-        let impact = p.contact.map(|(time_s, body)| ImpactInfo {
-            time_s,
-            body,
-            impulse_ns: p.decision.as_ref().map_or(0.0, |d| d.impulse_ns),
-        });
+        let impact = p.impact(fps);
         let reaction = p.decision.as_ref().map(|d| {
             let entry = &lib.entries[d.entry];
             Reaction {
@@ -344,7 +443,11 @@ impl Responder {
             timings.total -= timings.exhaustive;
         }
         let motion = if p.after.is_empty() {
-            Clip::new("response", fps, p.before.last().copied().into_iter().collect())?
+            Clip::new(
+                "response",
+                fps,
+                p.before.last().copied().into_iter().collect(),
+            )?
         } else {
             Clip::new("response", fps, p.after)?
         };
@@ -364,13 +467,13 @@ impl Responder {
     /// exhaustive best alignment of every entry and the optimised one of every entry, on the
     /// decision's track. `None` when nothing hit.
     pub fn label(&self, scenario: &Scenario) -> Result<Option<Labelled>, ResponseError> {
-        let p = self.play(scenario, Until::Decided)?;
-        let (Some((_, body)), Some(track), Some(d)) = (p.contact, p.track, p.decision) else {
+        let p = self.play(scenario, Until::Decided, false)?;
+        let (Some(impact), Some(track)) = (p.impact(self.reactor.fps()), p.track) else {
             return Ok(None);
         };
         Ok(Some(Labelled {
-            body,
-            impulse_ns: d.impulse_ns,
+            body: impact.body,
+            impulse_ns: impact.impulse_ns,
             exhaustive: self.reactor.exhaustive(&track.body_data)?,
             optimised: self.reactor.optimise_all(&track.body_data)?,
             features: track.features,
@@ -385,7 +488,7 @@ impl Responder {
         &self,
         scenario: &Scenario,
     ) -> Result<Option<SearchComparison>, ResponseError> {
-        let p = self.play(scenario, Until::ClipStarted)?;
+        let p = self.play(scenario, Until::ClipStarted, false)?;
         let Some(track) = p.track else {
             return Ok(None);
         };
@@ -437,4 +540,57 @@ fn striker_shapes(stage: &Stage, opponent: Option<ActorId>) -> Vec<Shape> {
         }
     }
     shapes
+}
+
+/// Simulates the scenarios `sample(0..count)` for `seconds` after contact in parallel (rayon)
+/// on a [`Responder::ragdoll_only`] responder, calling `progress` after each; counts failures.
+/// Deterministic when `sample` is.
+pub fn stress(
+    responder: &Responder,
+    count: usize,
+    seconds: f32,
+    sample: &(dyn Fn(u64) -> Scenario + Sync),
+    progress: &(dyn Fn() + Sync),
+) -> Result<StressReport, ResponseError> {
+    use rayon::prelude::*;
+    let results: Vec<(Health, bool, f32, f64)> = (0..count as u64)
+        .into_par_iter()
+        .map(|i| {
+            let scenario = sample(i);
+            let start = Instant::now();
+            let sim = responder.simulate(&scenario, seconds)?;
+            let cost = start.elapsed().as_secs_f64();
+            progress();
+            Ok((sim.health, sim.impact.is_some(), sim.simulated_s, cost))
+        })
+        .collect::<Result<_, ResponseError>>()?;
+    let mut r = StressReport {
+        impacts: count,
+        lowest_point: f32::INFINITY,
+        ..StressReport::default()
+    };
+    let (mut cost, mut simulated) = (0.0, 0.0);
+    for (h, hit, sim_s, c) in results {
+        r.hits += usize::from(hit);
+        r.misses += usize::from(!hit);
+        r.nan += usize::from(h.nan);
+        r.explosions += usize::from(h.explosion);
+        r.sunk += usize::from(h.sunk);
+        r.max_body_speed = r.max_body_speed.max(h.max_body_speed);
+        r.max_joint_separation = r.max_joint_separation.max(h.max_joint_separation);
+        if hit {
+            r.lowest_point = r.lowest_point.min(h.lowest_point);
+        }
+        cost += c;
+        simulated += sim_s as f64;
+    }
+    r.physics_ms_per_sim_s = if simulated > 0.0 {
+        cost * 1000.0 / simulated
+    } else {
+        0.0
+    };
+    if !r.lowest_point.is_finite() {
+        r.lowest_point = 0.0;
+    }
+    Ok(r)
 }
