@@ -87,10 +87,7 @@ impl Foresight {
         striker: StrikerCopy,
     ) -> Foresight {
         let c = &reactor.library.character;
-        let physics = &PhysicsConfig {
-            rate_hz: reactor.config.foresight_rate_hz,
-            ..reactor.config.physics.clone()
-        };
+        let physics: &PhysicsConfig = &reactor.config.foresight_physics;
         let mut state = empty_state();
         let ground = insert_ground(&mut state, physics);
         let pose = crate::physics::ragdoll::pose_from_transforms(transforms);

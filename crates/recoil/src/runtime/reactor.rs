@@ -65,8 +65,9 @@ pub struct ReactorConfig {
     /// Private look-ahead steps run per live physics step after a contact: enough that the
     /// whole search span (≈ 1.13 s) is simulated before the decision (0.2 s).
     pub foresight_steps_per_step: u32,
-    /// Physics rate of the look-ahead worlds, Hz (the stage's own is `physics.rate_hz`).
-    pub foresight_rate_hz: f32,
+    /// Physics of the look-ahead worlds (default: the stage's; see
+    /// [`DEFAULT_FORESIGHT_RATE_HZ`]).
+    pub foresight_physics: PhysicsConfig,
     /// Keep each actor's latest decision track (offline: labelling, benchmarks, pictures).
     pub keep_decision_tracks: bool,
     /// Decide and react after a contact; off, a hit actor stays a ragdoll with the pass-1
@@ -99,13 +100,13 @@ pub const DEFAULT_HIT_IMPULSE_NS: f32 = 5.0;
 pub const DEFAULT_REHIT_COOLDOWN_S: f32 = 0.4;
 /// Default slowest hitting ball, m/s.
 pub const DEFAULT_MIN_HIT_SPEED: f32 = 1.0;
-/// Default look-ahead steps per live step (at the default rates: 1.13 s of look-ahead in
-/// 0.11 s of live time).
-pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 5;
-/// Default look-ahead physics rate, Hz: half the stage's; the look-ahead only feeds the
-/// alignment (pass-1 gains are soft), and it is a third of the crowd's physics at 240 Hz
-/// (100 actors: real-time factor 0.58 → 0.70 measured side by side).
-pub const DEFAULT_FORESIGHT_RATE_HZ: f32 = 120.0;
+/// Default look-ahead steps per live step: 1.13 s of look-ahead in 0.19 s of live time, before
+/// the decision at 0.2 s.
+pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 6;
+/// Default look-ahead physics rate, Hz: the stage's. Measured side by side (`recoil bench`'s
+/// 50 walk impacts): at 120 Hz the crowd runs ≈ 20 % faster but the optimised search's p95
+/// regret rises from 5.2 % to 15.7 % (the coarser track's D is rougher).
+pub const DEFAULT_FORESIGHT_RATE_HZ: f32 = crate::physics::ragdoll::DEFAULT_RATE_HZ;
 
 impl Default for ReactorConfig {
     fn default() -> Self {
@@ -130,7 +131,10 @@ impl Default for ReactorConfig {
             rehit_cooldown_s: DEFAULT_REHIT_COOLDOWN_S,
             min_hit_speed: DEFAULT_MIN_HIT_SPEED,
             foresight_steps_per_step: DEFAULT_FORESIGHT_STEPS_PER_STEP,
-            foresight_rate_hz: DEFAULT_FORESIGHT_RATE_HZ,
+            foresight_physics: PhysicsConfig {
+                rate_hz: DEFAULT_FORESIGHT_RATE_HZ,
+                ..PhysicsConfig::default()
+            },
             keep_decision_tracks: false,
             decide: true,
         }

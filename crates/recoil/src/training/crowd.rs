@@ -31,25 +31,30 @@ pub struct CrowdConfig {
     pub push_share: f32,
     /// Distance between neighbouring actors' starting points, m.
     pub spacing: f32,
+    /// An actor already reacting is hit at this share of the hit rate (so that some reactions
+    /// run through their get-up and back to the base motion, and many are still hit again).
+    pub rehit_share: f32,
 }
 
-/// Default hit rate per actor, 1/s: with reactions of 2–4 s, most actors are reacting and many
-/// are hit again mid-reaction.
-pub const DEFAULT_HIT_RATE: f32 = 0.6;
+/// Default hit rate per actor on its base motion, 1/s: with reactions of 2–7 s, most actors
+/// are reacting and many are hit again mid-reaction.
+pub const DEFAULT_HIT_RATE: f32 = 1.0;
 /// Default frame rate, Hz.
 pub const DEFAULT_FRAME_HZ: f32 = 60.0;
 /// Default share of pushes among hits.
 pub const DEFAULT_PUSH_SHARE: f32 = 0.25;
 /// Default spacing, m.
 pub const DEFAULT_SPACING: f32 = 5.0;
+/// Default share of the hit rate for actors already reacting.
+pub const DEFAULT_REHIT_SHARE: f32 = 0.3;
 /// Push impulses drawn, N·s (a punch or a shove: the trunk bodies weigh 5–12 kg).
 pub const PUSH_IMPULSE_NS: std::ops::Range<f32> = 15.0..45.0;
 /// The bodies pushes land on.
 pub const PUSH_BODIES: [Body; 3] = [Body::Pelvis, Body::Stomach, Body::Chest];
 /// Ball speeds drawn, m/s.
 pub const BALL_SPEED: std::ops::Range<f32> = 6.0..11.0;
-/// Ball masses drawn, kg.
-pub const BALL_MASS: std::ops::Range<f32> = 3.0..7.0;
+/// Ball masses drawn, kg (the heavy ones knock characters over).
+pub const BALL_MASS: std::ops::Range<f32> = 3.0..15.0;
 
 impl Default for CrowdConfig {
     fn default() -> Self {
@@ -61,6 +66,7 @@ impl Default for CrowdConfig {
             frame_hz: DEFAULT_FRAME_HZ,
             push_share: DEFAULT_PUSH_SHARE,
             spacing: DEFAULT_SPACING,
+            rehit_share: DEFAULT_REHIT_SHARE,
         }
     }
 }
@@ -152,7 +158,13 @@ pub fn crowd(
     for _ in 0..frames {
         let t = Instant::now();
         for &id in &ids {
-            if rng.random::<f32>() >= p_hit {
+            let reacting = stage.actor(id)?.state() != crate::runtime::ActorState::Mocap;
+            let p = if reacting {
+                p_hit * config.rehit_share
+            } else {
+                p_hit
+            };
+            if rng.random::<f32>() >= p {
                 continue;
             }
             if rng.random::<f32>() < config.push_share {
@@ -178,11 +190,6 @@ pub fn crowd(
         stage.step(dt)?;
         frame_ms.push(t.elapsed().as_secs_f64() * 1000.0);
         for e in stage.events() {
-            if std::env::var("RECOIL_DEBUG").is_ok()
-                && (e.actor.0 == 1 || e.actor.0 == 2 || e.actor.0 == 6)
-            {
-                eprintln!("DEBUG ev {:.3} {} {:?}", e.time, e.actor.0, e.kind);
-            }
             if let EventKind::Decided { spike_ms, .. } = e.kind {
                 hit_ms.push(spike_ms as f64);
             }
@@ -190,16 +197,6 @@ pub fn crowd(
         for (k, a) in stage.actors().iter().enumerate() {
             let (finite, calm) = stage.body_health(a, EXPLOSION_SPEED);
             nan[k] |= !finite;
-            if !calm && !exploded[k] {
-                eprintln!(
-                    "DEBUG explode actor {} state {:?} t {:.3} playing {:?} {:?}",
-                    a.id().0,
-                    a.state(),
-                    stage.time(),
-                    a.playing(),
-                    a.bodies()[0].position
-                );
-            }
             exploded[k] |= !calm;
             reacting += u64::from(a.state() != crate::runtime::ActorState::Mocap);
         }

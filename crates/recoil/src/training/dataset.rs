@@ -165,7 +165,7 @@ pub fn labeller_hash(responder: &Responder) -> String {
         LABELLER,
         &c.physics,
         &c.pass1_gains,
-        c.foresight_rate_hz,
+        &c.foresight_physics,
         &c.window,
         &c.search,
         c.decision_s,
