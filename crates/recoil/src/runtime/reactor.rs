@@ -451,7 +451,13 @@ impl Reactor {
         let features = self.config.features.extract(&live_track)?;
         timings.features = ms(t);
         let t = Instant::now();
-        let selection = self.selector.select(&features, self.library.entries.len());
+        let mut selection = self.selector.select(&features, self.library.entries.len());
+        // Hit while lying on the ground: the classifier never saw such a hit (its examples
+        // stand), so every entry is aligned — the lying end of a fall lines up, and its exit
+        // is the get-up.
+        if live.first().is_some_and(|f| self.is_lying(&f.pose)) {
+            selection.candidates = (0..self.library.entries.len()).collect();
+        }
         timings.classify = ms(t);
 
         let t = Instant::now();
