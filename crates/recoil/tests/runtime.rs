@@ -133,11 +133,16 @@ fn a_repeat_hit_restarts_the_reaction_from_the_current_motion() {
     let mut stage = Stage::new(reactor());
     let a = stage.add_actor(&ActorSpec::default()).unwrap();
     stage.throw_at(a, &Ball::default()).unwrap();
-    let (first, _) = run(&mut stage, a, 1.0);
+    let (first, _) = run(&mut stage, a, 0.8);
     assert!(position(&first, |e| matches!(e, EventKind::Decided { .. })).is_some());
-    assert_ne!(stage.actor(a).unwrap().state(), ActorState::Mocap);
+    // Mid-reaction (the clip plays kinematically, so the throw can aim at where it goes).
+    while stage.actor(a).unwrap().state() != ActorState::Clip {
+        stage.step(FRAME).unwrap();
+        assert!(stage.time() < 3.0, "the clip never started");
+    }
     let side = Ball {
         launch_azimuth: 90.0,
+        launch_distance: 2.5,
         mass: 6.0,
         ..Ball::default()
     };
