@@ -4,6 +4,7 @@ use crate::library::LibraryError;
 use crate::motion::ClipError;
 use crate::motion::bvh::BvhError;
 use crate::motion::retarget::RetargetError;
+#[cfg(feature = "pictures")]
 use crate::render::RenderError;
 use crate::runtime::RuntimeError;
 
@@ -19,6 +20,7 @@ pub enum Error {
     Clip(#[from] ClipError),
     #[error(transparent)]
     Library(#[from] LibraryError),
+    #[cfg(feature = "pictures")]
     #[error(transparent)]
     Render(#[from] RenderError),
     #[error(transparent)]

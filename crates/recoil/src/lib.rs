@@ -70,7 +70,9 @@ pub mod hash;
 pub mod library;
 pub mod motion;
 pub mod physics;
+#[cfg(feature = "pictures")]
 pub mod plots;
+#[cfg(feature = "pictures")]
 pub mod render;
 pub mod response;
 pub mod runtime;
