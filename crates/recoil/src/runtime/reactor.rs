@@ -75,6 +75,9 @@ pub struct ReactorConfig {
     pub decide: bool,
 }
 
+/// Entries aligned for a hit on a character lying on the ground (the best-voted of those that
+/// end lying): every one of them would cost 6 alignments, ≈ 4 ms.
+pub const LYING_CANDIDATES: usize = 2;
 /// Default decision instant, s (the paper records features 0–0.2 s after contact).
 pub const DEFAULT_DECISION_S: f32 = 0.2;
 /// Default earliest fs, s.
@@ -452,11 +455,25 @@ impl Reactor {
         timings.features = ms(t);
         let t = Instant::now();
         let mut selection = self.selector.select(&features, self.library.entries.len());
-        // Hit while lying on the ground: the classifier never saw such a hit (its examples
-        // stand), so every entry is aligned — the lying end of a fall lines up, and its exit
-        // is the get-up.
+        // Hit while lying on the ground: the classifier's examples all stand, so its choice is
+        // replaced by the entries that end lying (the falls; their exit is the get-up), the
+        // most voted first.
         if live.first().is_some_and(|f| self.is_lying(&f.pose)) {
-            selection.candidates = (0..self.library.entries.len()).collect();
+            let voted = selection.votes.iter().map(|v| v.0);
+            let mut lying: Vec<usize> = voted
+                .chain(0..self.library.entries.len())
+                .filter(|&k| matches!(self.entry_exits[k].first(), Some(e) if matches!(e.to, MotionRef::GetUp(_))))
+                .collect();
+            lying.dedup();
+            let mut seen = Vec::with_capacity(LYING_CANDIDATES);
+            for k in lying {
+                if seen.len() < LYING_CANDIDATES && !seen.contains(&k) {
+                    seen.push(k);
+                }
+            }
+            if !seen.is_empty() {
+                selection.candidates = seen;
+            }
         }
         timings.classify = ms(t);
 
