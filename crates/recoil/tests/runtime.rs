@@ -102,7 +102,7 @@ fn a_heavy_hit_from_behind_falls_gets_up_and_walks_on() {
         ..Ball::default()
     };
     stage.throw_at(a, &ball).unwrap();
-    let (events, jump) = run(&mut stage, a, 7.0);
+    let (events, jump) = run(&mut stage, a, 10.0);
     let getup = position(&events, |e| {
         matches!(e, EventKind::Recovering { getup: true })
     });

@@ -57,3 +57,19 @@ pub fn heading_yaw(root_rotation: Quat) -> f32 {
     }
     f.x.atan2(f.z)
 }
+
+/// Yaw (radians, about +Y, 0 = facing +Z) of where a body faces on the ground, continuous from
+/// standing to lying: the pelvis' forward axis projected on the ground, continued — as that
+/// axis tips toward the vertical — by the direction of the head (the pelvis' up axis, reversed
+/// when lying face up, so that a fall keeps the heading it had standing). The anchor that
+/// places one motion onto another ([`crate::response::align`], the runtime's transitions):
+/// [`heading_yaw`] turns by up to 180° within a frame when a lying pelvis' forward axis
+/// crosses the vertical, and every blend placed by it swung the whole body round.
+pub fn ground_yaw(root_rotation: Quat) -> f32 {
+    let f = root_rotation * Vec3::Z;
+    let u = root_rotation * Vec3::Y;
+    let level = f.x.hypot(f.z);
+    let toward_head = if f.y > 0.0 { -1.0 } else { 1.0 };
+    let v = Vec3::new(f.x, 0.0, f.z) + (1.0 - level) * toward_head * Vec3::new(u.x, 0.0, u.z);
+    v.x.atan2(v.z)
+}

@@ -11,7 +11,7 @@
 //!   row brings no improvement, then BFGS on continuous (fs, fm) from the best grid points.
 
 use crate::character::{BODY_COUNT, Character};
-use crate::motion::heading::heading_yaw;
+use crate::motion::heading::ground_yaw;
 use crate::motion::pose::rotation_angle_between;
 use crate::motion::{Pose, forward_kinematics};
 use crate::response::bfgs::{BfgsConfig, minimize};
@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 /// Version of the alignment's arithmetic (D, the searches, BFGS): datasets record it (through
 /// their labeller hash), so rows labelled by other code are not mixed with new ones. Bump it
 /// whenever a change moves any D or search result.
-pub const ALIGNMENT_VERSION: u32 = 2;
+pub const ALIGNMENT_VERSION: u32 = 3;
 
 /// Why an alignment cannot be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -99,8 +99,8 @@ impl WindowConfig {
 
 /// Per-frame body data of a motion, precomputed once (struct of arrays: frame-major
 /// `BODY_COUNT` entries per frame): world positions (metres), linear velocities (m/s, central
-/// differences) and rotations of every body, and the root's ground-plane position and heading
-/// yaw.
+/// differences) and rotations of every body, and the root's ground-plane position and
+/// [`ground_yaw`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct MotionFeatures {
     pub name: String,
@@ -143,7 +143,7 @@ impl MotionFeatures {
             }
             f.root
                 .push(Vec3::new(pose.root_position.x, 0.0, pose.root_position.z));
-            f.yaw.push(heading_yaw(pose.rotations[0]));
+            f.yaw.push(ground_yaw(pose.rotations[0]));
         }
         let n = poses.len();
         for i in 0..n {

@@ -5,7 +5,7 @@
 //! the current bodies and velocities.
 
 use crate::character::{BODY_COUNT, Body, Character};
-use crate::motion::heading::heading_yaw;
+use crate::motion::heading::ground_yaw;
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
 use crate::physics::ragdoll::{Ragdoll, WorldState, pose_from_transforms};
 use crate::physics::track::TrackFrame;
@@ -82,11 +82,11 @@ impl Playback {
     }
 }
 
-/// The root's ground-plane position and heading yaw of a pose (the alignment's anchor).
+/// The root's ground-plane position and [`ground_yaw`] of a pose (the alignment's anchor).
 pub fn anchor(pose: &Pose) -> (Vec3, f32) {
     (
         Vec3::new(pose.root_position.x, 0.0, pose.root_position.z),
-        heading_yaw(pose.rotations[0]),
+        ground_yaw(pose.rotations[0]),
     )
 }
 
