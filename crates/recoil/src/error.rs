@@ -4,12 +4,18 @@ use crate::library::LibraryError;
 use crate::motion::ClipError;
 use crate::motion::bvh::BvhError;
 use crate::motion::retarget::RetargetError;
+use crate::physics::impact::ScenarioError;
 #[cfg(feature = "pictures")]
 use crate::render::RenderError;
+use crate::response::align::AlignError;
+use crate::response::classify::ClassifyError;
+use crate::response::features::FeatureError;
 use crate::runtime::RuntimeError;
+use crate::training::respond::ResponseError;
 
 /// Any recoil error. Each variant's message is one readable line naming the file, the line
-/// (where there is one) and the cause.
+/// (where there is one) and the cause. (A dataset's errors, which carry an I/O error, are
+/// [`crate::training::dataset::DatasetError`]: not `Clone`, so not in here.)
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Error {
     #[error(transparent)]
@@ -25,4 +31,14 @@ pub enum Error {
     Render(#[from] RenderError),
     #[error(transparent)]
     Runtime(#[from] RuntimeError),
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Align(#[from] AlignError),
+    #[error(transparent)]
+    Features(#[from] FeatureError),
+    #[error(transparent)]
+    Classify(#[from] ClassifyError),
+    #[error(transparent)]
+    Response(#[from] ResponseError),
 }
