@@ -859,6 +859,25 @@ impl Stage {
         }
     }
 
+    /// Rewinds this stage to `snapshot` (from [`Stage::snapshot`] of this or an identical
+    /// stage), keeping its own physics pipeline's warm scratch space: stepping on gives the same
+    /// bits as stepping the snapshot.
+    pub fn restore(&mut self, snapshot: &Stage) {
+        self.reactor = Arc::clone(&snapshot.reactor);
+        self.state.clone_from(&snapshot.state);
+        self.ground = snapshot.ground;
+        self.params = snapshot.params;
+        self.actors.clone_from(&snapshot.actors);
+        self.balls.clone_from(&snapshot.balls);
+        self.next_actor = snapshot.next_actor;
+        self.next_ball = snapshot.next_ball;
+        self.time = snapshot.time;
+        self.accumulator = snapshot.accumulator;
+        self.events.clone_from(&snapshot.events);
+        self.stats = snapshot.stats;
+        self.last_error.clone_from(&snapshot.last_error);
+    }
+
     /// Whether every body of `actor` is finite, and whether none is faster than `speed` m/s.
     pub fn body_health(&self, actor: &Actor, speed: f32) -> (bool, bool) {
         let mut finite = true;
