@@ -274,13 +274,19 @@ fn the_same_inputs_give_the_same_bits_and_a_snapshot_replays_them() {
             after.push(ha);
         }
     }
-    let mut replay = snapshot.unwrap();
+    let snapshot = snapshot.unwrap();
+    let mut replay = snapshot.snapshot();
     for (k, f) in (31..120).enumerate() {
         assert_eq!(
             busy_frame(&mut replay, &ids, f),
             after[k],
             "replayed frame {f}"
         );
+    }
+    // Rewound in place (the stage keeps its own physics pipeline): the same bits again.
+    a.restore(&snapshot);
+    for (k, f) in (31..120).enumerate() {
+        assert_eq!(busy_frame(&mut a, &ids, f), after[k], "restored frame {f}");
     }
     assert!(a.stats().decisions >= 3);
 }
