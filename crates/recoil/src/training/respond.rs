@@ -17,6 +17,7 @@ use crate::runtime::{
     ActorId, ActorSpec, ActorState, Decision, DecisionTrack, EventKind, MotionRef, Reactor,
     ReactorConfig, RuntimeError, Stage,
 };
+use crate::training::evaluate::quantile;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use std::time::Instant;
@@ -148,6 +149,36 @@ pub struct SearchComparison {
     pub regret: f32,
     /// The whole response: stepping the stage from contact until the clip plays.
     pub response_ms: f64,
+}
+
+/// The paper's Table 1 over some scenarios: medians of the exhaustive and optimised times, of
+/// their ratio (per scenario) and of the whole response, and the regret's median and p95.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct SearchSummary {
+    pub n: usize,
+    pub exhaustive_ms_median: f64,
+    pub optimised_ms_median: f64,
+    pub speedup_median: f64,
+    pub regret_median: f64,
+    pub regret_p95: f64,
+    pub response_ms_median: f64,
+}
+
+/// [`SearchSummary`] of `rows` (all zeros for none).
+pub fn summarise(rows: &[&SearchComparison]) -> SearchSummary {
+    let q = |f: &dyn Fn(&SearchComparison) -> f64, p: f64| {
+        let v: Vec<f64> = rows.iter().map(|r| f(r)).collect();
+        quantile(&v, p)
+    };
+    SearchSummary {
+        n: rows.len(),
+        exhaustive_ms_median: q(&|r| r.exhaustive_ms, 0.5),
+        optimised_ms_median: q(&|r| r.optimised_ms, 0.5),
+        speedup_median: q(&|r| r.exhaustive_ms / r.optimised_ms.max(1e-9), 0.5),
+        regret_median: q(&|r| r.regret as f64, 0.5),
+        regret_p95: q(&|r| r.regret as f64, 0.95),
+        response_ms_median: q(&|r| r.response_ms, 0.5),
+    }
 }
 
 /// How long a scenario is played.
@@ -593,4 +624,43 @@ pub fn stress(
         r.lowest_point = 0.0;
     }
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(exhaustive_ms: f64, optimised_ms: f64, regret: f32) -> SearchComparison {
+        SearchComparison {
+            strategy: Strategy::StepBack,
+            exhaustive_ms,
+            optimised_ms,
+            regret,
+            response_ms: 10.0,
+        }
+    }
+
+    #[test]
+    fn table_1_takes_the_speed_up_per_scenario_and_the_regrets_quantiles() {
+        let rows = [
+            row(100.0, 1.0, 0.0),
+            row(100.0, 4.0, 0.5),
+            row(300.0, 1.0, 0.1),
+        ];
+        let refs: Vec<&SearchComparison> = rows.iter().collect();
+        let s = summarise(&refs);
+        assert_eq!(s.n, 3);
+        assert_eq!(s.exhaustive_ms_median, 100.0);
+        assert_eq!(s.optimised_ms_median, 1.0);
+        // Per scenario 100×, 25×, 300×: the median ratio, not the ratio of medians.
+        assert_eq!(s.speedup_median, 100.0);
+        assert!((s.regret_median - 0.1).abs() < 1e-6 && (s.regret_p95 - 0.5).abs() < 1e-6);
+        assert_eq!(summarise(&[]), SearchSummary::default());
+    }
+
+    #[test]
+    fn regret_is_relative_to_the_optimum_and_zero_for_a_perfect_one() {
+        assert!((regret(1.5, 1.0) - 0.5).abs() < 1e-6);
+        assert_eq!(regret(2.0, 0.0), 0.0);
+    }
 }
