@@ -361,7 +361,7 @@ impl Choice {
 struct ScenarioArgs {
     /// Base motion: walk or idle.
     #[arg(long, default_value = "walk")]
-    base: BaseArg,
+    base: BaseKind,
     /// The ball: mass=KG,radius=M,speed=M/S,azimuth=DEG,height=M,target=BODY[,distance=M]
     /// (keys left out keep the defaults 5 kg, 0.11 m, 8 m/s, 30°, 1.3 m, chest, 4 m).
     #[arg(long, default_value = "")]
@@ -380,7 +380,7 @@ struct ScenarioArgs {
 
 impl ScenarioArgs {
     fn scenario(&self, library: &Library) -> Result<Scenario> {
-        let base: BaseKind = self.base.into();
+        let base = self.base;
         let impact = if self.opponent {
             Impact::Opponent(Opponent::default())
         } else {
@@ -394,22 +394,6 @@ impl ScenarioArgs {
             phase,
             impact,
         })
-    }
-}
-
-/// A base motion on the command line.
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum BaseArg {
-    Walk,
-    Idle,
-}
-
-impl From<BaseArg> for BaseKind {
-    fn from(b: BaseArg) -> BaseKind {
-        match b {
-            BaseArg::Walk => BaseKind::Walk,
-            BaseArg::Idle => BaseKind::Idle,
-        }
     }
 }
 

@@ -60,6 +60,29 @@ pub enum BaseKind {
     Idle,
 }
 
+impl BaseKind {
+    /// The snake_case name used in manifests, JSON and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            BaseKind::Walk => "walk",
+            BaseKind::Idle => "idle",
+        }
+    }
+}
+
+impl std::str::FromStr for BaseKind {
+    type Err = String;
+
+    /// `walk` or `idle`.
+    fn from_str(s: &str) -> Result<BaseKind, String> {
+        match s {
+            "walk" => Ok(BaseKind::Walk),
+            "idle" => Ok(BaseKind::Idle),
+            _ => Err(format!("unknown base motion '{s}' (valid: walk, idle)")),
+        }
+    }
+}
+
 /// One reaction of the library in one mirror.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Entry {
