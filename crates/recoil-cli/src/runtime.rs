@@ -63,15 +63,15 @@ pub fn cmd_crowd(
             report.hit_ms_p99 / (1000.0 / config.frame_hz as f64),
             report.physics_ms_per_actor_s,
             report.reacting_share * 100.0,
-            report.hits,
-            report.rehits,
-            report.decisions,
-            report.decision_failures,
-            report.got_up,
-            report.returned_to_base,
+            report.stats.hits,
+            report.stats.rehits,
+            report.stats.decisions,
+            report.stats.decision_failures,
+            report.stats.got_up,
+            report.stats.returned_to_base,
             report.nan,
             report.explosions,
-            report.dropped_s,
+            report.stats.dropped_s,
             report.pose_hash
         )
     })

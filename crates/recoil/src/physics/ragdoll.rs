@@ -469,17 +469,22 @@ impl Ragdoll {
     /// Removes the ragdoll's bodies, colliders and joints from `state`.
     pub fn remove(&self, state: &mut WorldState) {
         for h in &self.bodies {
-            state.bodies.remove(
-                *h,
-                &mut state.islands,
-                &mut state.colliders,
-                &mut state.impulse_joints,
-                &mut state.multibody_joints,
-                &mut state.soft_bodies,
-                true,
-            );
+            remove_body(state, *h);
         }
     }
+}
+
+/// Removes a rigid body with its colliders and joints from `state`.
+pub fn remove_body(state: &mut WorldState, body: RigidBodyHandle) {
+    state.bodies.remove(
+        body,
+        &mut state.islands,
+        &mut state.colliders,
+        &mut state.impulse_joints,
+        &mut state.multibody_joints,
+        &mut state.soft_bodies,
+        true,
+    );
 }
 
 /// Inserts `character` into `state` as a kinematic ragdoll in `pose`, its colliders tagged

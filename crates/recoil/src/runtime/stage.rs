@@ -11,7 +11,7 @@ use crate::physics::impact::{
 };
 use crate::physics::opponent::{Opponent, PunchPlacement, punch_placement};
 use crate::physics::ragdoll::{
-    Owner, WorldState, empty_state, insert_ground, insert_ragdoll, step_state,
+    Owner, WorldState, empty_state, insert_ground, insert_ragdoll, remove_body, step_state,
 };
 use crate::physics::simulate::{Health, check_health};
 use crate::physics::track::TrackFrame;
@@ -571,15 +571,7 @@ impl Stage {
             let p = state.bodies[b.handle.body].translation();
             let keep = end - b.thrown < lifetime && p.is_finite() && p.y > BALL_FLOOR_Y;
             if !keep {
-                state.bodies.remove(
-                    b.handle.body,
-                    &mut state.islands,
-                    &mut state.colliders,
-                    &mut state.impulse_joints,
-                    &mut state.multibody_joints,
-                    &mut state.soft_bodies,
-                    true,
-                );
+                remove_body(state, b.handle.body);
                 removed += 1;
             }
             keep

@@ -7,7 +7,7 @@ use crate::hash::Fnv1a;
 use crate::library::BaseKind;
 use crate::physics::Ball;
 use crate::physics::simulate::EXPLOSION_SPEED;
-use crate::runtime::{ActorSpec, EventKind, Reactor, RuntimeError, Stage};
+use crate::runtime::{ActorSpec, EventKind, Reactor, RuntimeError, Stage, StageStats};
 use crate::training::evaluate::quantile;
 use glam::Vec3;
 use rand::{RngExt, SeedableRng};
@@ -78,14 +78,10 @@ pub struct CrowdReport {
     pub seconds: f32,
     /// Frames stepped.
     pub frames: u64,
-    /// Physics steps.
-    pub steps: u64,
-    pub hits: u64,
-    pub rehits: u64,
-    pub decisions: u64,
-    pub decision_failures: u64,
-    pub got_up: u64,
-    pub returned_to_base: u64,
+    /// The stage's counts (steps, hits, repeat hits, decisions, get-ups, returns to the base
+    /// motion, balls, dropped time).
+    #[serde(flatten)]
+    pub stats: StageStats,
     /// Actors that ever had a non-finite body.
     pub nan: usize,
     /// Actors that ever had a body faster than [`EXPLOSION_SPEED`].
@@ -101,8 +97,6 @@ pub struct CrowdReport {
     pub physics_ms_per_actor_s: f64,
     /// Share of actor-frames spent reacting (not on the base motion).
     pub reacting_share: f64,
-    /// Simulated time the substep cap dropped, s.
-    pub dropped_s: f64,
     /// FNV-1a over every actor's pose bits every frame.
     pub pose_hash: String,
 }
@@ -211,13 +205,7 @@ pub fn crowd(
         actors: config.actors,
         seconds: config.seconds,
         frames,
-        steps: s.steps,
-        hits: s.hits,
-        rehits: s.rehits,
-        decisions: s.decisions,
-        decision_failures: s.decision_failures,
-        got_up: s.got_up,
-        returned_to_base: s.returned_to_base,
+        stats: s,
         nan: nan.iter().filter(|x| **x).count(),
         explosions: exploded.iter().filter(|x| **x).count(),
         real_time_factor: config.seconds as f64 / wall.max(1e-9),
@@ -227,7 +215,6 @@ pub fn crowd(
         hit_ms_p99: quantile(&hit_ms, 0.99),
         physics_ms_per_actor_s: (wall * 1000.0 - decisions_ms).max(0.0) / actor_s,
         reacting_share: reacting as f64 / (frames as f64 * config.actors as f64).max(1.0),
-        dropped_s: s.dropped_s,
         pose_hash: format!("{:016x}", hash.finish()),
     })
 }
