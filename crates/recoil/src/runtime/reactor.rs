@@ -290,21 +290,17 @@ impl Reactor {
             .iter()
             .map(|e| data(&e.clip))
             .collect::<Result<Vec<_>, _>>()?;
-        let bases = library
-            .base_motions
-            .iter()
-            .map(|m| data(&m.clip))
-            .collect::<Result<Vec<_>, _>>()?;
-        let getups = library
-            .getup_motions
-            .iter()
-            .map(|m| data(&m.clip))
-            .collect::<Result<Vec<_>, _>>()?;
-        let opponents = library
-            .opponent_motions
-            .iter()
-            .map(|m| data(&m.clip))
-            .collect::<Result<Vec<_>, _>>()?;
+        let all = |motions: &[crate::library::Motion]| {
+            motions
+                .iter()
+                .map(|m| data(&m.clip))
+                .collect::<Result<Vec<_>, _>>()
+        };
+        let (bases, getups, opponents) = (
+            all(&library.base_motions)?,
+            all(&library.getup_motions)?,
+            all(&library.opponent_motions)?,
+        );
         if bases.is_empty() {
             return Err(RuntimeError::NoBaseMotion(BaseKind::Walk));
         }
@@ -459,20 +455,19 @@ impl Reactor {
         // replaced by the entries that end lying (the falls; their exit is the get-up), the
         // most voted first.
         if live.first().is_some_and(|f| self.is_lying(&f.pose)) {
-            let voted = selection.votes.iter().map(|v| v.0);
-            let mut lying: Vec<usize> = voted
+            let ends_lying = |k: &usize| matches!(self.entry_exits[*k][0].to, MotionRef::GetUp(_));
+            let mut lying = Vec::with_capacity(LYING_CANDIDATES);
+            let voted_first = selection.votes.iter().map(|v| v.0);
+            for k in voted_first
                 .chain(0..self.library.entries.len())
-                .filter(|&k| matches!(self.entry_exits[k].first(), Some(e) if matches!(e.to, MotionRef::GetUp(_))))
-                .collect();
-            lying.dedup();
-            let mut seen = Vec::with_capacity(LYING_CANDIDATES);
-            for k in lying {
-                if seen.len() < LYING_CANDIDATES && !seen.contains(&k) {
-                    seen.push(k);
+                .filter(ends_lying)
+            {
+                if lying.len() < LYING_CANDIDATES && !lying.contains(&k) {
+                    lying.push(k);
                 }
             }
-            if !seen.is_empty() {
-                selection.candidates = seen;
+            if !lying.is_empty() {
+                selection.candidates = lying;
             }
         }
         timings.classify = ms(t);
