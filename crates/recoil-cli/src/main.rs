@@ -17,8 +17,12 @@ use std::process::ExitCode;
 
 mod experiment;
 mod learn;
+mod quality;
 mod runtime;
 mod scenarios;
+
+/// What a bare `--library` (no folder) stands for: the embedded library.
+const BARE_LIBRARY: &str = "<embedded>";
 
 /// Seconds into the walk at which the demo's ball is thrown.
 const DEMO_PHASE_S: f32 = 0.3;
@@ -28,8 +32,9 @@ const DEMO_PHASE_S: f32 = 0.3;
 #[command(name = "recoil", version, about)]
 struct Cli {
     /// Load the reaction library from this folder (holding library.toml) instead of the
-    /// embedded one.
-    #[arg(long, global = true, value_name = "DIR")]
+    /// embedded one. Without a folder (`recoil quality --library`): the embedded library,
+    /// and `quality` measures its clips.
+    #[arg(long, global = true, value_name = "DIR", num_args = 0..=1, default_missing_value = BARE_LIBRARY)]
     library: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
@@ -224,6 +229,32 @@ enum Command {
     },
     /// The runtime's crowd benchmark: N actors (walk and idle) on one stage, random throws and
     /// pushes, stepped at 60 Hz as fast as the machine allows.
+    /// The reaction-quality harness: a seeded set of hits from all around (walk and idle,
+    /// balls and punches), each response judged from its motion (direction, give, foot
+    /// slide, floor and self-penetration, pops, standing still, regret); with --clips (or a
+    /// bare --library) the same measures on every library clip.
+    Quality {
+        #[arg(long, default_value_t = recoil::training::quality::DEFAULT_SCENARIOS)]
+        scenarios: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Base motions: walk, idle or mixed.
+        #[arg(long, default_value = "mixed", value_parser = ["walk", "idle", "mixed"])]
+        base: String,
+        /// Opponents' punches only.
+        #[arg(long)]
+        opponent: bool,
+        /// Measure the library clips instead of responses.
+        #[arg(long)]
+        clips: bool,
+        /// Folder for quality.json and the worst responses' filmstrips.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        choice: ChoiceArgs,
+        #[arg(long)]
+        json: bool,
+    },
     Crowd {
         /// Number of actors.
         #[arg(long, default_value_t = 100)]
@@ -429,14 +460,44 @@ fn main() -> ExitCode {
 
 fn load_library(dir: &Option<PathBuf>) -> Result<Library> {
     Ok(match dir {
-        Some(d) => Library::from_dir(d)?,
-        None => Library::embedded()?,
+        Some(d) if d.as_os_str() != BARE_LIBRARY => Library::from_dir(d)?,
+        _ => Library::embedded()?,
     })
 }
 
 fn run(cli: Cli) -> Result<()> {
+    let bare_library = cli.library.as_ref().is_some_and(|d| d.as_os_str() == BARE_LIBRARY);
     let library = load_library(&cli.library)?;
     match cli.command {
+        Command::Quality {
+            clips: true,
+            json,
+            ..
+        } => quality::cmd_library_quality(&library, json),
+        Command::Quality { json, .. } if bare_library => {
+            quality::cmd_library_quality(&library, json)
+        }
+        Command::Quality {
+            scenarios,
+            seed,
+            base,
+            opponent,
+            out,
+            choice,
+            json,
+            ..
+        } => quality::cmd_quality(
+            &library,
+            &recoil::training::quality::QualityConfig {
+                scenarios,
+                seed,
+                base: learn::distribution(&base, false)?.base,
+                opponents_only: opponent,
+            },
+            &choice.choice(&library)?,
+            out.as_deref(),
+            json,
+        ),
         Command::Library { character, json } => cmd_library(&library, character, json),
         Command::Import {
             file,

@@ -5,5 +5,6 @@
 pub mod crowd;
 pub mod dataset;
 pub mod evaluate;
+pub mod quality;
 pub mod respond;
 pub mod scenario;
