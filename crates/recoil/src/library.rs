@@ -2,7 +2,7 @@
 //! motions (walk, fight idle) and the opponent motions, loaded from a TOML manifest
 //! (`assets/library.toml`). The shipped library is embedded in the binary.
 
-use crate::character::{Character, CharacterParams, RestSkeleton};
+use crate::character::{Body, Character, CharacterParams, RestSkeleton};
 use crate::motion::bvh::{Bvh, BvhError};
 use crate::motion::clip::span_frames;
 use crate::motion::retarget::{self, JointMap, RetargetError, RetargetOptions};
@@ -97,6 +97,30 @@ pub struct Entry {
     pub file: String,
     /// Span of the source file used, seconds.
     pub span_s: [f32; 2],
+    /// Seconds into the clip where the reaction's own motion starts (after any standing
+    /// lead-in): the manifest's `onset_s`, or [`reaction_onset`].
+    pub onset_s: f32,
+}
+
+/// A reaction starts where its chest first moves faster than this, m/s ([`reaction_onset`]).
+pub const ONSET_CHEST_SPEED: f32 = 0.3;
+
+/// Seconds into `clip` (on `character`) where its chest first moves faster than
+/// [`ONSET_CHEST_SPEED`] (central differences): where a reaction's own motion starts after a
+/// standing lead-in. 0 for a clip already moving at its first frame.
+pub fn reaction_onset(clip: &Clip, character: &Character) -> f32 {
+    let chest: Vec<glam::Vec3> = clip
+        .poses()
+        .iter()
+        .map(|p| crate::motion::forward_kinematics(character, p)[Body::Chest.index()].position)
+        .collect();
+    let n = chest.len();
+    (0..n)
+        .find(|&i| {
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            b > a && chest[b].distance(chest[a]) * clip.fps() / (b - a) as f32 > ONSET_CHEST_SPEED
+        })
+        .map_or(0.0, |i| i as f32 / clip.fps())
 }
 
 /// A motion the character plays before an impact (walk or fight idle), or an opponent's.
@@ -187,6 +211,9 @@ struct EntrySpec {
     #[serde(flatten)]
     clip: ClipSpec,
     strategy: Strategy,
+    /// Seconds into the span where the reaction's own motion starts (default: detected,
+    /// [`reaction_onset`]).
+    onset_s: Option<f32>,
 }
 
 /// The manifest's file name inside a library folder.
@@ -344,6 +371,20 @@ impl Library {
         for e in &manifest.entry {
             check_name(&e.clip.name)?;
             let clip = load_clip(&e.clip)?;
+            let onset_s = match e.onset_s {
+                Some(t) if t.is_finite() && (0.0..=clip.duration()).contains(&t) => t,
+                Some(t) => {
+                    return Err(LibraryError::Manifest {
+                        file: full(MANIFEST),
+                        message: format!(
+                            "entry '{}': onset_s {t} is outside its clip (0 to {:.2} s)",
+                            e.clip.name,
+                            clip.duration()
+                        ),
+                    });
+                }
+                None => reaction_onset(&clip, &character),
+            };
             let mirrored = mirror_clip(&clip);
             for (mirror, clip) in [(false, clip), (true, mirrored)] {
                 entries.push(Entry {
@@ -353,6 +394,7 @@ impl Library {
                     clip,
                     file: e.clip.file.clone(),
                     span_s: e.clip.span_s,
+                    onset_s,
                 });
             }
         }

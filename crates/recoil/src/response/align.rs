@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 /// Version of the alignment's arithmetic (D, the searches, BFGS): datasets record it (through
 /// their labeller hash), so rows labelled by other code are not mixed with new ones. Bump it
 /// whenever a change moves any D or search result.
-pub const ALIGNMENT_VERSION: u32 = 3;
+pub const ALIGNMENT_VERSION: u32 = 4;
 
 /// Why an alignment cannot be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -109,6 +109,17 @@ pub struct MotionFeatures {
     rotations: Vec<Quat>,
     root: Vec<Vec3>,
     yaw: Vec<f32>,
+    /// Where an alignment may join this motion (see [`MotionFeatures::with_join`]).
+    join: JoinSpan,
+}
+
+/// Where an alignment may join a motion: its window starts at frame `first` or later and
+/// leaves at least `tail` frames of the motion from there (a reaction clip's standing lead-in
+/// and its settled end are not joined). Both 0: anywhere.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct JoinSpan {
+    pub first: usize,
+    pub tail: usize,
 }
 
 impl MotionFeatures {
@@ -135,6 +146,7 @@ impl MotionFeatures {
             rotations: Vec::with_capacity(poses.len() * BODY_COUNT),
             root: Vec::with_capacity(poses.len()),
             yaw: Vec::with_capacity(poses.len()),
+            join: JoinSpan::default(),
         };
         for pose in poses {
             for t in forward_kinematics(character, pose) {
@@ -160,6 +172,20 @@ impl MotionFeatures {
     /// Number of frames.
     pub fn frames(&self) -> usize {
         self.root.len()
+    }
+
+    /// The same data, joined only within `join`.
+    pub fn with_join(mut self, join: JoinSpan) -> MotionFeatures {
+        self.join = join;
+        self
+    }
+
+    /// The frames a `window`-frame alignment window may start at, first and last (the
+    /// [`JoinSpan`] narrowed to fit; never empty when the motion holds a window).
+    pub fn join_frames(&self, window: usize) -> (usize, usize) {
+        // A motion shorter than its tail: the earliest window.
+        let last = self.frames().saturating_sub(window.max(self.join.tail));
+        (self.join.first.min(last), last)
     }
 
     /// Frame `f` (fractional, clamped) as (integer frame, blend to the next).
@@ -307,8 +333,9 @@ pub fn exhaustive(
                 fm: 0.0,
                 error: f32::INFINITY,
             };
+            let (fm_first, fm_last) = m.join_frames(config.window);
             for fs in fs_first..=fs_last {
-                for fm in 0..=m.frames() - config.window {
+                for fm in fm_first..=fm_last {
                     let e = window_error(s, m, fs as f32, fm as f32, config);
                     if e < best.error {
                         best = Alignment {
@@ -391,7 +418,7 @@ pub fn optimised(
     check_lengths(s, std::slice::from_ref(m), config)?;
     let fs_last = (*fs_span.end()).min(s.frames() - config.window);
     let fs_first = (*fs_span.start()).min(fs_last);
-    let fm_last = m.frames() - config.window;
+    let (fm_first, fm_last) = m.join_frames(config.window);
     let step = search.grid_step.max(1);
     let mut grid: Vec<Alignment> = Vec::new();
     let mut best = f32::INFINITY;
@@ -399,7 +426,7 @@ pub fn optimised(
     let mut fs = fs_first;
     loop {
         let mut row_best = f32::INFINITY;
-        let mut fm = 0;
+        let mut fm = fm_first;
         loop {
             let e = window_error(s, m, fs as f32, fm as f32, config);
             grid.push(Alignment {
@@ -433,7 +460,7 @@ pub fn optimised(
         value_tolerance: BFGS_VALUE_TOLERANCE,
         ..BfgsConfig::default()
     };
-    let lower = [fs_first as f64, 0.0];
+    let lower = [fs_first as f64, fm_first as f64];
     let upper = [fs_last as f64, fm_last as f64];
     let f = |x: &[f64; 2]| window_error(s, m, x[0] as f32, x[1] as f32, config) as f64;
     let mut out = grid[0];
@@ -454,7 +481,8 @@ pub fn optimised(
     for dfs in -1..=1i64 {
         for dfm in -1..=1i64 {
             let (a, b) = (fs0 + dfs, fm0 + dfm);
-            if a < fs_first as i64 || a > fs_last as i64 || b < 0 || b > fm_last as i64 {
+            if a < fs_first as i64 || a > fs_last as i64 || b < fm_first as i64 || b > fm_last as i64
+            {
                 continue;
             }
             let e = window_error(s, m, a as f32, b as f32, config);

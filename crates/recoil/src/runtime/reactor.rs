@@ -9,7 +9,7 @@ use crate::physics::controller::{Controller, ControllerConfig};
 use crate::physics::ragdoll::PhysicsConfig;
 use crate::physics::track::{Track, TrackFrame};
 use crate::response::align::{
-    Alignment, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
+    Alignment, JoinSpan, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
 };
 use crate::response::classify::{ClassifierSelector, default_model, svm::SvmModel};
 use crate::response::features::FeatureLayout;
@@ -41,6 +41,13 @@ pub struct ReactorConfig {
     pub min_reaction_s: f32,
     /// ... to this long after contact, s.
     pub search_span_s: f32,
+    /// A reaction clip is joined no earlier than this long before its onset
+    /// ([`crate::library::Entry::onset_s`]), s: its standing lead-in would play as a late
+    /// reaction.
+    pub join_lead_s: f32,
+    /// A reaction clip is joined with at least this much of it left, s: joined at its tail it
+    /// would play as a stiff halt.
+    pub min_tail_s: f32,
     /// Also run the exhaustive search at each decision (for the regret; slow).
     pub with_exhaustive: bool,
     /// A clip that ends with the pelvis lower than this is lying down: a get-up follows, m.
@@ -74,6 +81,11 @@ pub struct ReactorConfig {
     /// servos (a physics-only stage: `recoil simulate`, `recoil stress`).
     pub decide: bool,
 }
+
+/// Default [`ReactorConfig::join_lead_s`], s.
+pub const DEFAULT_JOIN_LEAD_S: f32 = 0.1;
+/// Default [`ReactorConfig::min_tail_s`], s.
+pub const DEFAULT_MIN_TAIL_S: f32 = 0.8;
 
 /// Entries aligned for a hit on a character lying on the ground (the best-voted of those that
 /// end lying): every one of them would cost 6 alignments, ≈ 4 ms.
@@ -123,6 +135,8 @@ impl Default for ReactorConfig {
             decision_s: DEFAULT_DECISION_S,
             min_reaction_s: DEFAULT_MIN_REACTION_S,
             search_span_s: DEFAULT_SEARCH_SPAN_S,
+            join_lead_s: DEFAULT_JOIN_LEAD_S,
+            min_tail_s: DEFAULT_MIN_TAIL_S,
             with_exhaustive: false,
             lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,
             getup_join_s: DEFAULT_GETUP_JOIN_S,
@@ -288,8 +302,14 @@ impl Reactor {
         let entries = library
             .entries
             .iter()
-            .map(|e| data(&e.clip))
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(|e| {
+                let fps = e.clip.fps();
+                Ok(data(&e.clip)?.with_join(JoinSpan {
+                    first: ((e.onset_s - config.join_lead_s).max(0.0) * fps).round() as usize,
+                    tail: (config.min_tail_s.max(0.0) * fps).round() as usize,
+                }))
+            })
+            .collect::<Result<Vec<_>, RuntimeError>>()?;
         let all = |motions: &[crate::library::Motion]| {
             motions
                 .iter()

@@ -171,6 +171,8 @@ pub fn labeller_hash(responder: &Responder) -> String {
         c.decision_s,
         c.min_reaction_s,
         c.search_span_s,
+        c.join_lead_s,
+        c.min_tail_s,
     ))
     // Plain numbers and structs always serialise; an empty string would still hash alike.
     .unwrap_or_default();
