@@ -466,13 +466,14 @@ fn load_library(dir: &Option<PathBuf>) -> Result<Library> {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let bare_library = cli.library.as_ref().is_some_and(|d| d.as_os_str() == BARE_LIBRARY);
+    let bare_library = cli
+        .library
+        .as_ref()
+        .is_some_and(|d| d.as_os_str() == BARE_LIBRARY);
     let library = load_library(&cli.library)?;
     match cli.command {
         Command::Quality {
-            clips: true,
-            json,
-            ..
+            clips: true, json, ..
         } => quality::cmd_library_quality(&library, json),
         Command::Quality { json, .. } if bare_library => {
             quality::cmd_library_quality(&library, json)

@@ -95,8 +95,10 @@ pub fn cmd_quality(
         }
         crate::write_file(
             &dir.join("quality.json"),
-            serde_json::to_string_pretty(&json!({"config": config, "summary": summary, "responses": rows}))?
-                .as_bytes(),
+            serde_json::to_string_pretty(
+                &json!({"config": config, "summary": summary, "responses": rows}),
+            )?
+            .as_bytes(),
         )?;
     }
     let table = sector_table(&rows);
@@ -124,14 +126,22 @@ pub fn cmd_quality(
             );
         }
         s += "strategy picked per direction of the hit (count):\n";
-        for base in [recoil::library::BaseKind::Walk, recoil::library::BaseKind::Idle] {
+        for base in [
+            recoil::library::BaseKind::Walk,
+            recoil::library::BaseKind::Idle,
+        ] {
             for sector in Sector::ALL {
                 let picks: Vec<String> = table
                     .iter()
                     .filter(|(se, b, _, _)| *se == sector && *b == base)
                     .map(|(_, _, st, n)| format!("{} {n}", st.name()))
                     .collect();
-                s += &format!("  {:<5} from the {:<6} {}\n", base.name(), sector.name(), picks.join(", "));
+                s += &format!(
+                    "  {:<5} from the {:<6} {}\n",
+                    base.name(),
+                    sector.name(),
+                    picks.join(", ")
+                );
             }
         }
         s += "worst responses:\n";
@@ -139,7 +149,10 @@ pub fn cmd_quality(
             s += &format!("  {}\n", row_line(&rows[k]));
         }
         if !drawn.is_empty() {
-            s += &format!("  filmstrips in {}\n", out.map_or(String::new(), |d| d.display().to_string()));
+            s += &format!(
+                "  filmstrips in {}\n",
+                out.map_or(String::new(), |d| d.display().to_string())
+            );
         }
         s.trim_end().to_string()
     })

@@ -4,7 +4,9 @@
 pub mod bvh;
 pub mod clip;
 pub mod fk;
+pub mod footlock;
 pub mod heading;
+pub mod ik;
 pub mod json;
 pub mod mirror;
 pub mod pose;

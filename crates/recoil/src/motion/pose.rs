@@ -1,6 +1,6 @@
 //! A pose: the root position plus one rotation per body.
 
-use crate::character::BODY_COUNT;
+use crate::character::{BODY_COUNT, Body};
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +30,28 @@ impl Pose {
             rotations: std::array::from_fn(|i| {
                 self.rotations[i].slerp(other.rotations[i], t).normalize()
             }),
+        }
+    }
+
+    /// Turns `self`'s rotations so that no body's world rotation turned more than `max_angle`
+    /// (radians) since `previous` (parents first: each body's limit sees its parent's limited
+    /// turn): a bound on how fast any body may turn between two output frames — what turns
+    /// faster is a pop, not motion. Bodies for which `free` is true keep their local rotation;
+    /// the root position is kept.
+    pub fn limit_turn(&mut self, previous: &Pose, max_angle: f32, free: impl Fn(Body) -> bool) {
+        let (mut was, mut now) = ([Quat::IDENTITY; BODY_COUNT], [Quat::IDENTITY; BODY_COUNT]);
+        for b in Body::ALL {
+            let i = b.index();
+            let parents = b.parent().map(|p| (was[p.index()], now[p.index()]));
+            let (parent_was, parent_now) = parents.unwrap_or((Quat::IDENTITY, Quat::IDENTITY));
+            was[i] = parent_was * previous.rotations[i];
+            let mut world = parent_now * self.rotations[i];
+            let angle = rotation_angle_between(was[i], world);
+            if angle > max_angle && !free(b) {
+                world = was[i].slerp(world, max_angle / angle).normalize();
+                self.rotations[i] = (parent_now.inverse() * world).normalize();
+            }
+            now[i] = world;
         }
     }
 

@@ -481,7 +481,10 @@ pub fn optimised(
     for dfs in -1..=1i64 {
         for dfm in -1..=1i64 {
             let (a, b) = (fs0 + dfs, fm0 + dfm);
-            if a < fs_first as i64 || a > fs_last as i64 || b < fm_first as i64 || b > fm_last as i64
+            if a < fs_first as i64
+                || a > fs_last as i64
+                || b < fm_first as i64
+                || b > fm_last as i64
             {
                 continue;
             }

@@ -5,6 +5,7 @@
 //! the current bodies and velocities.
 
 use crate::character::{BODY_COUNT, Body, Character};
+use crate::motion::footlock::FootLocker;
 use crate::motion::heading::ground_yaw;
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
 use crate::physics::ragdoll::{Ragdoll, WorldState, pose_from_transforms};
@@ -211,6 +212,8 @@ pub struct Actor {
     /// What hit it, to copy into a look-ahead world made at the start of the next step (so a
     /// push's impulse is in the copied velocities).
     pub(crate) pending: Option<StrikerCopy>,
+    /// Its feet's locks (applied to the output pose in every state).
+    pub(crate) feet: FootLocker,
 }
 
 impl Actor {
@@ -417,7 +420,11 @@ impl Actor {
             } else {
                 if f >= plan.fs && plan.place.is_none() {
                     let raw = entry.clip.sample_frame(plan.fm);
-                    plan.place = Some(GroundTransform::between(anchor(&self.pose), anchor(&raw)));
+                    plan.place = Some(reactor.place(
+                        &self.pose,
+                        &raw,
+                        GroundTransform::between(anchor(&self.pose), anchor(&raw)),
+                    ));
                     self.state = ActorState::Blend;
                     self.mode = Mode::Dynamic {
                         contact,
@@ -489,7 +496,11 @@ impl Actor {
             let next = Playback {
                 motion: exit.to,
                 frame: exit.fm,
-                place: GroundTransform::between(anchor(&current), anchor(&raw)),
+                place: reactor.place(
+                    &current,
+                    &raw,
+                    GroundTransform::between(anchor(&current), anchor(&raw)),
+                ),
             };
             transition = Some(Transition {
                 from: Source::Play(play),
@@ -523,9 +534,29 @@ impl Actor {
                 eased(&from, &play.pose(reactor), t.done / t.length)
             }
         };
+        let mut pose = pose;
+        let c = &reactor.library.character;
+        self.finish_output(reactor, &mut pose, dt, true);
         self.mode = Mode::Kinematic { play, transition };
-        self.set_pose(&reactor.library.character, pose);
+        self.set_pose(c, pose);
         self.ragdoll.set_kinematic_targets(state, &self.transforms);
+    }
+
+    /// The output's last touches: the turn limit (`limit`: not while the output shows the
+    /// simulation; legs exempt, the foot lock moves them), then the foot lock.
+    fn finish_output(&mut self, reactor: &Reactor, pose: &mut Pose, dt: f32, limit: bool) {
+        let c = &reactor.library.character;
+        if limit {
+            let legs = |b: Body| {
+                crate::motion::ik::LEGS
+                    .iter()
+                    .any(|l| [l.thigh, l.shin, l.foot].contains(&b))
+            };
+            pose.limit_turn(&self.pose, reactor.config.max_turn_rate * dt, legs);
+        }
+        if let Some(lock) = &reactor.config.foot_lock {
+            self.feet.apply(c, pose, dt, lock);
+        }
     }
 
     /// The motion a running transition blends from.
@@ -565,7 +596,7 @@ impl Actor {
         let c = &reactor.library.character;
         let simulated = pose_from_transforms(&self.ragdoll.transforms(state));
         let since = (now - contact) as f32;
-        let pose = match plan {
+        let mut pose = match plan {
             Some(Plan {
                 entry,
                 fs,
@@ -584,6 +615,12 @@ impl Actor {
             }
             _ => simulated,
         };
+        self.finish_output(
+            reactor,
+            &mut pose,
+            dt,
+            plan.is_some_and(|p| p.place.is_some()),
+        );
         // The bodies reported are the output's (during the blend, not the simulation's).
         self.set_pose(c, pose);
         if plan.is_some() {
@@ -669,7 +706,11 @@ impl Actor {
             play: Playback {
                 motion: to,
                 frame: 0.0,
-                place: GroundTransform::between(anchor(&self.pose), anchor(&raw)),
+                place: reactor.place(
+                    &self.pose,
+                    &raw,
+                    GroundTransform::between(anchor(&self.pose), anchor(&raw)),
+                ),
             },
             transition: Some(Transition {
                 from: Source::Hold(self.pose),

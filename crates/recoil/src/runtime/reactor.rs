@@ -4,12 +4,14 @@
 //! decision itself (features, classification, the look-ahead simulation, the alignment).
 
 use crate::library::{BaseKind, Library};
+use crate::motion::footlock::FootLockConfig;
 use crate::motion::{Clip, Pose};
 use crate::physics::controller::{Controller, ControllerConfig};
 use crate::physics::ragdoll::PhysicsConfig;
 use crate::physics::track::{Track, TrackFrame};
 use crate::response::align::{
-    Alignment, JoinSpan, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
+    Alignment, GroundTransform, JoinSpan, MotionFeatures, SearchConfig, WindowConfig, exhaustive,
+    optimised, window_error,
 };
 use crate::response::classify::{ClassifierSelector, default_model, svm::SvmModel};
 use crate::response::features::FeatureLayout;
@@ -48,6 +50,12 @@ pub struct ReactorConfig {
     /// A reaction clip is joined with at least this much of it left, s: joined at its tail it
     /// would play as a stiff halt.
     pub min_tail_s: f32,
+    /// Foot locking of the output, or none.
+    pub foot_lock: Option<FootLockConfig>,
+    /// Fastest any joint of the output turns while the output is kinematic or blending (not
+    /// while it shows the simulation), rad/s: a crossfade between a flailing simulation and a
+    /// clip would otherwise pop ([`Pose::limit_turn`]).
+    pub max_turn_rate: f32,
     /// Also run the exhaustive search at each decision (for the regret; slow).
     pub with_exhaustive: bool,
     /// A clip that ends with the pelvis lower than this is lying down: a get-up follows, m.
@@ -82,6 +90,8 @@ pub struct ReactorConfig {
     pub decide: bool,
 }
 
+/// Default [`ReactorConfig::max_turn_rate`], rad/s: 18° per frame at 30 fps.
+pub const DEFAULT_MAX_TURN_RATE: f32 = 540.0 * std::f32::consts::PI / 180.0;
 /// Default [`ReactorConfig::join_lead_s`], s.
 pub const DEFAULT_JOIN_LEAD_S: f32 = 0.1;
 /// Default [`ReactorConfig::min_tail_s`], s.
@@ -137,6 +147,8 @@ impl Default for ReactorConfig {
             search_span_s: DEFAULT_SEARCH_SPAN_S,
             join_lead_s: DEFAULT_JOIN_LEAD_S,
             min_tail_s: DEFAULT_MIN_TAIL_S,
+            foot_lock: Some(FootLockConfig::default()),
+            max_turn_rate: DEFAULT_MAX_TURN_RATE,
             with_exhaustive: false,
             lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,
             getup_join_s: DEFAULT_GETUP_JOIN_S,
@@ -586,6 +598,22 @@ impl Reactor {
                 )?)
             })
             .collect()
+    }
+
+    /// Where a transition from the output pose `current` places a clip's `raw` pose: the
+    /// root-anchored `place`, shifted onto the feet down in both when foot locking is on
+    /// ([`crate::motion::footlock::place_on_feet`]).
+    pub fn place(&self, current: &Pose, raw: &Pose, place: GroundTransform) -> GroundTransform {
+        match &self.config.foot_lock {
+            Some(lock) => crate::motion::footlock::place_on_feet(
+                &self.library.character,
+                current,
+                raw,
+                place,
+                lock,
+            ),
+            None => place,
+        }
     }
 
     /// True when `pose` lies on the ground (its pelvis lower than

@@ -359,6 +359,7 @@ impl Stage {
             reacting: false,
             foresight: None,
             pending: None,
+            feet: Default::default(),
             contact_impulse: 0.0,
         });
         id

@@ -92,6 +92,8 @@ pub struct MotionMeasures {
     pub max_turn_deg: f32,
     /// The body of [`MotionMeasures::max_turn_deg`].
     pub max_turn_body: Option<Body>,
+    /// The frame it turned into.
+    pub max_turn_frame: usize,
     /// Horizontal travel of the feet while planted, summed over both, m.
     pub foot_slide_m: f32,
 }
@@ -111,7 +113,10 @@ fn parry_shape(shape: &Shape) -> (parry::shape::SharedShape, Vec3) {
         Shape::Cuboid {
             center,
             half_extents,
-        } => (SharedShape::cuboid(half_extents.x, half_extents.y, half_extents.z), center),
+        } => (
+            SharedShape::cuboid(half_extents.x, half_extents.y, half_extents.z),
+            center,
+        ),
         Shape::Sphere { center, radius } => (SharedShape::ball(radius), center),
     }
 }
@@ -212,6 +217,7 @@ pub fn measure_motion(
             if deg > m.max_turn_deg {
                 m.max_turn_deg = deg;
                 m.max_turn_body = Some(body);
+                m.max_turn_frame = f;
             }
         }
     }
@@ -253,10 +259,21 @@ pub fn foot_slide(
     frames: &[[BodyTransform; BODY_COUNT]],
     from: usize,
 ) -> f32 {
-    let mut slide = 0.0;
+    foot_slide_per_frame(character, frames)
+        .iter()
+        .skip(from + 1)
+        .sum()
+}
+
+/// [`foot_slide`] per frame: entry `f` is the slide from frame `f - 1` to `f` (0 for frame 0).
+pub fn foot_slide_per_frame(
+    character: &Character,
+    frames: &[[BodyTransform; BODY_COUNT]],
+) -> Vec<f32> {
+    let mut slide = vec![0.0; frames.len()];
     for foot in [Body::FootL, Body::FootR] {
         let points = support_points(&character.shapes[foot.index()]);
-        for f in (from + 1)..frames.len() {
+        for f in 1..frames.len() {
             let (t0, t1) = (frames[f - 1][foot.index()], frames[f][foot.index()]);
             let least = points
                 .iter()
@@ -267,7 +284,7 @@ pub fn foot_slide(
                 })
                 .fold(f32::INFINITY, f32::min);
             if least.is_finite() {
-                slide += least;
+                slide[f] += least;
             }
         }
     }
@@ -276,7 +293,12 @@ pub fn foot_slide(
 
 /// The longest run of frames in `frames[from..to]` with pelvis and both feet slower than
 /// [`STILL_SPEED`], s.
-pub fn longest_still(frames: &[[BodyTransform; BODY_COUNT]], fps: f32, from: usize, to: usize) -> f32 {
+pub fn longest_still(
+    frames: &[[BodyTransform; BODY_COUNT]],
+    fps: f32,
+    from: usize,
+    to: usize,
+) -> f32 {
     let to = to.min(frames.len());
     let (mut run, mut best) = (0usize, 0usize);
     for f in (from + 1)..to {
@@ -359,6 +381,11 @@ pub struct ResponseQuality {
     pub give_m: Option<f32>,
     /// Motion measures from contact to the end of the response.
     pub motion: MotionMeasures,
+    /// Planted-foot slide after contact by the actor's state at each frame (mocap, ragdoll,
+    /// lookahead, blend, clip, recovery, get_up), m.
+    pub slide_by_state: std::collections::BTreeMap<&'static str, f32>,
+    /// The actor's state where the largest per-frame turn happens.
+    pub pop_state: Option<&'static str>,
     /// Longest span with pelvis and feet still within 1.5 s of contact, s.
     pub still_s: f32,
     /// Seconds of output motion after contact.
@@ -412,6 +439,8 @@ pub fn judge(
         direction_m: None,
         give_m: None,
         motion: MotionMeasures::default(),
+        slide_by_state: Default::default(),
+        pop_state: None,
         still_s: 0.0,
         seconds: 0.0,
     };
@@ -455,6 +484,19 @@ pub fn judge(
         }
     }
     q.motion = measure_motion(character, &frames, b, at(POP_FROM_S));
+    q.pop_state = response
+        .states
+        .get(q.motion.max_turn_frame)
+        .map(|s| s.name());
+    for (f, slide) in foot_slide_per_frame(character, &frames)
+        .into_iter()
+        .enumerate()
+        .skip(b + 1)
+    {
+        if let Some(state) = response.states.get(f) {
+            *q.slide_by_state.entry(state.name()).or_default() += slide;
+        }
+    }
     q.still_s = longest_still(&frames, fps, b, at(STILL_WINDOW_S) + 1);
     q.seconds = (n - b) as f32 / fps;
     q
@@ -636,7 +678,8 @@ pub fn summarise(rows: &[ResponseQuality]) -> QualitySummary {
             .filter_map(|r| r.give_m)
             .map(|g| g > GIVE_AGREES_M),
     );
-    let values = |f: &dyn Fn(&ResponseQuality) -> f64| -> Vec<f64> { hits.iter().map(|r| f(r)).collect() };
+    let values =
+        |f: &dyn Fn(&ResponseQuality) -> f64| -> Vec<f64> { hits.iter().map(|r| f(r)).collect() };
     let slide = values(&|r| r.motion.foot_slide_m as f64);
     let regrets: Vec<f64> = hits
         .iter()
@@ -663,17 +706,41 @@ pub fn summarise(rows: &[ResponseQuality]) -> QualitySummary {
     let at_least = |name: &str, v: f64, t: f64| (name.to_string(), v, t, v >= t);
     let at_most = |name: &str, v: f64, t: f64| (name.to_string(), v, t, v <= t);
     s.targets = vec![
-        at_least("direction agrees (≥ 25 N·s)", s.direction_agrees, targets::DIRECTION),
-        at_least("upper body gives way (chest/head ≥ 25 N·s)", s.give_agrees, targets::GIVE),
-        at_most("planted-foot slide p90, m", s.slide_p90_m, targets::SLIDE_P90_M),
-        at_least("lowest shape point p5, m", s.lowest_p5_m, targets::LOWEST_P5_M),
+        at_least(
+            "direction agrees (≥ 25 N·s)",
+            s.direction_agrees,
+            targets::DIRECTION,
+        ),
+        at_least(
+            "upper body gives way (chest/head ≥ 25 N·s)",
+            s.give_agrees,
+            targets::GIVE,
+        ),
+        at_most(
+            "planted-foot slide p90, m",
+            s.slide_p90_m,
+            targets::SLIDE_P90_M,
+        ),
+        at_least(
+            "lowest shape point p5, m",
+            s.lowest_p5_m,
+            targets::LOWEST_P5_M,
+        ),
         at_most(
             "self-penetration p95, m",
             s.self_penetration_p95_m,
             targets::SELF_PENETRATION_P95_M,
         ),
-        at_most("largest per-frame turn p90, °", s.turn_p90_deg, targets::TURN_P90_DEG),
-        at_most("stands as if not hit p95, s", s.still_p95_s, targets::STILL_P95_S),
+        at_most(
+            "largest per-frame turn p90, °",
+            s.turn_p90_deg,
+            targets::TURN_P90_DEG,
+        ),
+        at_most(
+            "stands as if not hit p95, s",
+            s.still_p95_s,
+            targets::STILL_P95_S,
+        ),
         at_most("regret median", s.regret_median, targets::REGRET_MEDIAN),
         at_most("regret p95", s.regret_p95, targets::REGRET_P95),
     ];
@@ -695,7 +762,8 @@ pub fn failures(row: &ResponseQuality) -> usize {
         f64::from(row.motion.self_penetration_m) > targets::SELF_PENETRATION_P95_M,
         f64::from(row.motion.max_turn_deg) > targets::TURN_P90_DEG,
         f64::from(row.still_s) > targets::STILL_P95_S,
-        row.regret.is_some_and(|r| f64::from(r) > targets::REGRET_P95),
+        row.regret
+            .is_some_and(|r| f64::from(r) > targets::REGRET_P95),
     ]
     .iter()
     .filter(|x| **x)
@@ -731,11 +799,17 @@ pub fn sector_table(rows: &[ResponseQuality]) -> Vec<(Sector, BaseKind, Strategy
     let mut out: Vec<(Sector, BaseKind, Strategy, usize)> = cells
         .into_iter()
         .map(|((s, b, st), n)| {
-            let base = if b == 0 { BaseKind::Walk } else { BaseKind::Idle };
+            let base = if b == 0 {
+                BaseKind::Walk
+            } else {
+                BaseKind::Idle
+            };
             (s, base, st, n)
         })
         .collect();
-    out.sort_by(|a, b| (a.0, a.1 as u8, std::cmp::Reverse(a.3)).cmp(&(b.0, b.1 as u8, std::cmp::Reverse(b.3))));
+    out.sort_by(|a, b| {
+        (a.0, a.1 as u8, std::cmp::Reverse(a.3)).cmp(&(b.0, b.1 as u8, std::cmp::Reverse(b.3)))
+    });
     out
 }
 
@@ -767,8 +841,18 @@ pub fn library_quality(library: &Library) -> Vec<ClipQuality> {
         .filter(|e| !e.mirrored)
         .map(|e| (e.name.as_str(), "reaction", &e.clip))
         .collect();
-    clips.extend(library.base_motions.iter().map(|m| (m.name.as_str(), "base", &m.clip)));
-    clips.extend(library.getup_motions.iter().map(|m| (m.name.as_str(), "getup", &m.clip)));
+    clips.extend(
+        library
+            .base_motions
+            .iter()
+            .map(|m| (m.name.as_str(), "base", &m.clip)),
+    );
+    clips.extend(
+        library
+            .getup_motions
+            .iter()
+            .map(|m| (m.name.as_str(), "getup", &m.clip)),
+    );
     clips.extend(
         library
             .opponent_motions

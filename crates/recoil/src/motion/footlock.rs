@@ -1,0 +1,250 @@
+//! Foot locking: a foot the motion puts down stays where it was put down until the motion
+//! lifts it, held by two-bone leg IK ([`crate::motion::ik`]); when it lets go (lifted, or the
+//! body has moved too far from it) the foot steps — eased, in a low arc — to where the motion
+//! has it. This is
+//! what keeps feet planted through blends and transitions, and what cleans a clip's own foot
+//! skate. Plain state per foot, no allocation; world frame, metres, seconds.
+
+use crate::character::Character;
+use crate::motion::ik::{LEGS, solve_leg};
+use crate::motion::{Pose, forward_kinematics};
+use crate::response::align::GroundTransform;
+use crate::response::blend::ease_in_out;
+use glam::Vec3;
+use serde::Serialize;
+
+/// Settings of the foot lock (defaults: the named constants below).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FootLockConfig {
+    /// The motion's foot is down while the lowest point of its shape is this close to the
+    /// floor, m (height alone: a foot the motion skates along the floor, even fast, is the
+    /// skate this removes; a step lifts the foot).
+    pub plant_height: f32,
+    /// A lock further than this (horizontally) from where the motion has the ankle lets go, m.
+    pub max_offset: f32,
+    /// After letting go the foot steps to the motion's over this long, s ...
+    pub release_s: f32,
+    /// ... lifted at mid-step by up to this much (the full lift for a step of
+    /// [`FootLockConfig::full_step`] or longer; a foot that only has to move a little moves
+    /// low), m.
+    pub step_height: f32,
+    /// See [`FootLockConfig::step_height`], m.
+    pub full_step: f32,
+    /// A lock lets go (the foot steps) when holding it would need the leg longer than this
+    /// share of its length: beyond, the foot would be dragged.
+    pub max_stretch: f32,
+}
+
+/// Default [`FootLockConfig::plant_height`], m.
+pub const DEFAULT_PLANT_HEIGHT: f32 = 0.02;
+/// Default [`FootLockConfig::max_offset`], m.
+pub const DEFAULT_MAX_OFFSET: f32 = 0.6;
+/// Default [`FootLockConfig::release_s`], s.
+pub const DEFAULT_RELEASE_S: f32 = 0.2;
+/// Default [`FootLockConfig::step_height`], m.
+pub const DEFAULT_STEP_HEIGHT: f32 = 0.08;
+/// Default [`FootLockConfig::full_step`], m.
+pub const DEFAULT_FULL_STEP: f32 = 0.2;
+/// Default [`FootLockConfig::max_stretch`].
+pub const DEFAULT_MAX_STRETCH: f32 = 1.0;
+
+impl Default for FootLockConfig {
+    fn default() -> Self {
+        FootLockConfig {
+            plant_height: DEFAULT_PLANT_HEIGHT,
+            max_offset: DEFAULT_MAX_OFFSET,
+            release_s: DEFAULT_RELEASE_S,
+            step_height: DEFAULT_STEP_HEIGHT,
+            full_step: DEFAULT_FULL_STEP,
+            max_stretch: DEFAULT_MAX_STRETCH,
+        }
+    }
+}
+
+/// One foot's lock.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct FootState {
+    /// Where the ankle is held (horizontal position; the height follows the motion).
+    locked: Option<Vec3>,
+    /// Letting go: the offset from the motion's ankle when it let go, and the time left, s.
+    release: Option<(Vec3, f32)>,
+}
+
+impl FootLockConfig {
+    /// Where a foot letting go shows its ankle: `offset` (horizontal) from the motion's
+    /// `ankle`, eased out over the release, lifted in an arc.
+    fn stepping(&self, ankle: Vec3, offset: Vec3, left: f32) -> Vec3 {
+        let u = (left / self.release_s.max(1e-6)).clamp(0.0, 1.0);
+        let lift = self.step_height
+            * (offset.length() / self.full_step.max(1e-6)).min(1.0)
+            * (std::f32::consts::PI * u).sin();
+        ankle + offset * ease_in_out(u) + Vec3::Y * lift
+    }
+}
+
+/// The locks of both feet of one character.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FootLocker {
+    feet: [FootState; 2],
+}
+
+impl FootLocker {
+    /// Forgets every lock (the character is simulated, or teleported).
+    pub fn reset(&mut self) {
+        *self = FootLocker::default();
+    }
+
+    /// True while some foot is held or letting go.
+    pub fn is_active(&self) -> bool {
+        self.feet
+            .iter()
+            .any(|f| f.locked.is_some() || f.release.is_some())
+    }
+
+    /// Applies the locks to `pose` (the motion's pose now, `dt` seconds after the last call):
+    /// a planted foot's ankle is held where it was planted, a released one eases back.
+    pub fn apply(
+        &mut self,
+        character: &Character,
+        pose: &mut Pose,
+        dt: f32,
+        config: &FootLockConfig,
+    ) {
+        let frames = forward_kinematics(character, pose);
+        for (leg, foot) in LEGS.iter().zip(&mut self.feet) {
+            let t = frames[leg.foot.index()];
+            let ankle = t.position;
+            let hip = frames[leg.thigh.index()].position;
+            let length = character.joint_offsets[leg.shin.index()].length()
+                + character.joint_offsets[leg.foot.index()].length();
+            let stretch = config.max_stretch * length;
+            let low = character.shapes[leg.foot.index()].lowest_point(t.position, t.rotation);
+            let planted = low <= config.plant_height;
+            let flat = |p: Vec3| Vec3::new(p.x, ankle.y, p.z);
+            // Where the output has the ankle now (before this call's change of the motion).
+            let shown = match (foot.locked, foot.release) {
+                (Some(l), _) => Some(flat(l)),
+                (None, Some((offset, left))) => Some(config.stepping(ankle, offset, left)),
+                (None, None) => None,
+            };
+            let mut target = None;
+            // A foot stepping after letting go finishes its step before it locks again.
+            if planted && foot.release.is_none() {
+                let lock = *foot.locked.get_or_insert(shown.unwrap_or(ankle));
+                let held = flat(lock);
+                if held.distance(ankle) <= config.max_offset && hip.distance(held) <= stretch {
+                    target = Some(held);
+                } else {
+                    foot.locked = None;
+                    foot.release = Some((held - ankle, config.release_s));
+                }
+            } else if let Some(l) = foot.locked.take() {
+                foot.release = Some((flat(l) - ankle, config.release_s));
+            }
+            if target.is_none()
+                && let Some((offset, left)) = foot.release
+            {
+                target = Some(config.stepping(ankle, offset, left));
+                let left = left - dt;
+                foot.release = (left > 0.0).then_some((offset, left));
+            }
+            if let Some(target) = target {
+                solve_leg(character, pose, *leg, target, t.rotation);
+            }
+        }
+    }
+}
+
+/// `place` (a clip pose's placement on the ground) shifted so that the feet down both in
+/// `current` (the output now) and in the placed `clip_pose` land where `current` has them
+/// (the mean horizontal offset of those feet, at most [`FootLockConfig::max_offset`]): a
+/// transition then starts with its planted feet where they already are, and the foot lock
+/// holds them. Unchanged when no foot is down in both.
+pub fn place_on_feet(
+    character: &Character,
+    current: &Pose,
+    clip_pose: &Pose,
+    place: GroundTransform,
+    config: &FootLockConfig,
+) -> GroundTransform {
+    let (now, then) = (
+        forward_kinematics(character, current),
+        forward_kinematics(character, &place.apply(clip_pose)),
+    );
+    let (mut sum, mut n) = (Vec3::ZERO, 0.0);
+    for leg in LEGS {
+        let i = leg.foot.index();
+        let down = |t: &crate::motion::BodyTransform| {
+            character.shapes[i].lowest_point(t.position, t.rotation) <= config.plant_height
+        };
+        if down(&now[i]) && down(&then[i]) {
+            let d = now[i].position - then[i].position;
+            sum += Vec3::new(d.x, 0.0, d.z);
+            n += 1.0;
+        }
+    }
+    if n == 0.0 {
+        return place;
+    }
+    GroundTransform {
+        shift: place.shift + (sum / n).clamp_length_max(config.max_offset),
+        ..place
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Library;
+    use crate::character::Body;
+
+    /// A constructed blend: a standing pose whose root slides 20 cm sideways over 0.5 s (as
+    /// a blend between two placements does) keeps its planted feet within 1 cm.
+    #[test]
+    fn a_planted_foot_stays_within_a_centimetre_through_a_sliding_blend() {
+        let lib = Library::embedded().unwrap();
+        let c = &lib.character;
+        // The fight stance (knees bent), soles 2 cm lower so both are down.
+        let idle = lib.base(crate::library::BaseKind::Idle).unwrap();
+        let mut stand = idle.clip.poses()[0];
+        stand.root_position.y -= 0.02;
+        let fps = 30.0;
+        let mut locker = FootLocker::default();
+        let config = FootLockConfig::default();
+        let mut first = None;
+        let mut worst: f32 = 0.0;
+        for f in 0..=15 {
+            let s = ease_in_out(f as f32 / 15.0);
+            let mut pose = stand;
+            pose.root_position.x += 0.2 * s;
+            locker.apply(c, &mut pose, 1.0 / fps, &config);
+            let t = forward_kinematics(c, &pose);
+            let feet = [
+                t[Body::FootL.index()].position,
+                t[Body::FootR.index()].position,
+            ];
+            let first = *first.get_or_insert(feet);
+            for k in 0..2 {
+                let d = feet[k] - first[k];
+                worst = worst.max(Vec3::new(d.x, 0.0, d.z).length());
+            }
+        }
+        assert!(worst < 0.01, "a planted foot travelled {worst} m");
+    }
+
+    #[test]
+    fn a_lifted_foot_is_not_held() {
+        let lib = Library::embedded().unwrap();
+        let c = &lib.character;
+        let mut locker = FootLocker::default();
+        let config = FootLockConfig::default();
+        for f in 0..10 {
+            let mut pose = c.rest_pose();
+            pose.root_position += Vec3::new(0.02 * f as f32, 0.1, 0.0);
+            let before = pose;
+            locker.apply(c, &mut pose, 1.0 / 30.0, &config);
+            assert_eq!(pose, before);
+        }
+        assert!(!locker.is_active());
+    }
+}
