@@ -120,6 +120,7 @@ fn cell(e: &Evaluation) -> Value {
     json!({
         "n_test": e.n,
         "accuracy": e.accuracy,
+        "tie_accuracy": e.tie_accuracy,
         "regret_median": e.regret_median,
         "regret_p95": e.regret_p95,
         "predict_us_median": e.predict_us_median,
@@ -288,13 +289,14 @@ fn pct(v: &Value) -> String {
 }
 
 fn text_table(v: &Value, out: &Path) -> String {
-    let mut t = String::from("train  vector  accuracy  regret median  regret p95\n");
+    let mut t = String::from("train  vector  accuracy  tie-aware  regret median  regret p95\n");
     for c in v["cells"].as_array().into_iter().flatten() {
         t += &format!(
-            "{:>5}  {:<6}  {}  {:>13}  {:>10}\n",
+            "{:>5}  {:<6}  {}  {:>9}  {:>13}  {:>10}\n",
             c["train_size"],
             c["features"].as_str().unwrap_or(""),
             pct(&c["accuracy"]),
+            pct(&c["tie_accuracy"]),
             pct(&c["regret_median"]),
             pct(&c["regret_p95"])
         );

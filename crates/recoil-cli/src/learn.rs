@@ -223,9 +223,10 @@ pub fn cmd_evaluate(
     let value = serde_json::to_value(&e)?;
     crate::report(json, value, || {
         let mut t = format!(
-            "{} scenarios: accuracy {:.1} %, regret median {:.1} %, p95 {:.1} %, prediction {:.1} µs\n",
+            "{} scenarios: accuracy {:.1} % (tie-aware {:.1} %), regret median {:.1} %, p95 {:.1} %, prediction {:.1} µs\n",
             e.n,
             e.accuracy * 100.0,
+            e.tie_accuracy * 100.0,
             e.regret_median * 100.0,
             e.regret_p95 * 100.0,
             e.predict_us_median

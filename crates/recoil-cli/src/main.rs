@@ -153,8 +153,9 @@ enum Command {
         scenarios: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Scenario distribution: walk, idle or mixed.
-        #[arg(long, default_value = "walk", value_parser = ["walk", "idle", "mixed"])]
+        /// Scenario distribution: walk, idle, mixed (balls on either) or runtime (either, and
+        /// one opponent's punch in 8).
+        #[arg(long, default_value = "walk", value_parser = ["walk", "idle", "mixed", "runtime"])]
         base: String,
         #[command(flatten)]
         choice: ChoiceArgs,
@@ -169,8 +170,9 @@ enum Command {
         count: u64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Base motion of the scenarios: walk or idle.
-        #[arg(long, default_value = "walk", value_parser = ["walk", "idle", "mixed"])]
+        /// Scenario distribution: walk, idle, mixed (balls on either) or runtime (either, and
+        /// one opponent's punch in 8: what the shipped model is trained on).
+        #[arg(long, default_value = "walk", value_parser = ["walk", "idle", "mixed", "runtime"])]
         base: String,
         /// An opponent's punch instead of balls.
         #[arg(long)]

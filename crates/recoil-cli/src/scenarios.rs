@@ -136,12 +136,12 @@ pub fn cmd_respond(
     let response = responder.respond(scenario)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let fps = response.motion.fps();
-    let all: Vec<recoil::Pose> = response
-        .before
-        .iter()
-        .chain(response.motion.poses())
-        .copied()
-        .collect();
+    // On a miss there is no "after": the base motion simply went on.
+    let after = match response.impact {
+        Some(_) => response.motion.poses(),
+        None => &[],
+    };
+    let all: Vec<recoil::Pose> = response.before.iter().chain(after).copied().collect();
     let whole = Clip::new("response", fps, all)?;
     write_file(
         &out.join("response.bvh"),

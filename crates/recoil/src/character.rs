@@ -227,22 +227,47 @@ impl Shape {
         match *self {
             Shape::Capsule { a, b, radius } => world(a).y.min(world(b).y) - radius,
             Shape::Sphere { center, radius } => world(center).y - radius,
+            Shape::Cuboid { .. } => {
+                let (corners, count) = self.support_points();
+                corners[..count]
+                    .iter()
+                    .map(|(c, _)| world(*c).y)
+                    .fold(f32::INFINITY, f32::min)
+            }
+        }
+    }
+
+    /// Points of the shape that can carry weight, in its body frame, each with the radius
+    /// below it: a box's eight corners (radius 0), a capsule's two end centres, a sphere's
+    /// centre. The first `count` of the array are used.
+    pub fn support_points(&self) -> ([(Vec3, f32); 8], usize) {
+        let mut out = [(Vec3::ZERO, 0.0); 8];
+        let count = match *self {
             Shape::Cuboid {
                 center,
                 half_extents,
             } => {
-                let mut lowest = f32::INFINITY;
-                for corner in 0..8 {
+                for (k, slot) in out.iter_mut().enumerate() {
                     let sign = Vec3::new(
-                        if corner & 1 == 0 { -1.0 } else { 1.0 },
-                        if corner & 2 == 0 { -1.0 } else { 1.0 },
-                        if corner & 4 == 0 { -1.0 } else { 1.0 },
+                        if k & 1 == 0 { -1.0 } else { 1.0 },
+                        if k & 2 == 0 { -1.0 } else { 1.0 },
+                        if k & 4 == 0 { -1.0 } else { 1.0 },
                     );
-                    lowest = lowest.min(world(center + sign * half_extents).y);
+                    *slot = (center + sign * half_extents, 0.0);
                 }
-                lowest
+                8
             }
-        }
+            Shape::Capsule { a, b, radius } => {
+                out[0] = (a, radius);
+                out[1] = (b, radius);
+                2
+            }
+            Shape::Sphere { center, radius } => {
+                out[0] = (center, radius);
+                1
+            }
+        };
+        (out, count)
     }
 
     /// Mass properties for a uniform `density` (kg/m³).

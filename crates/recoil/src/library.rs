@@ -4,6 +4,7 @@
 
 use crate::character::{Body, Character, CharacterParams, RestSkeleton};
 use crate::motion::bvh::{Bvh, BvhError};
+use crate::motion::clean::{CleanConfig, clean_clip};
 use crate::motion::clip::span_frames;
 use crate::motion::retarget::{self, JointMap, RetargetError, RetargetOptions};
 use crate::motion::{Clip, ClipError, mirror_clip};
@@ -349,14 +350,17 @@ impl Library {
                     }))
                 })?;
             let cut = bvh.frames(first, last);
-            retarget::import(
+            let clip = retarget::import(
                 &cut,
                 map.as_ref(),
                 &character,
                 &RetargetOptions::default(),
                 &spec.name,
             )
-            .map_err(wrap)
+            .map_err(wrap)?;
+            let (clean, _) = clean_clip(&clip, &character, &CleanConfig::default())
+                .map_err(|e| wrap(RetargetError::Clip(e)))?;
+            Ok(clean)
         };
 
         let mut names = std::collections::HashSet::new();

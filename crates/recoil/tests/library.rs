@@ -57,18 +57,13 @@ fn clips_stand_on_the_ground_and_move_like_their_strategy() {
         let first = &e.clip.poses()[0];
         let last = e.clip.poses().last().unwrap();
         let height = |p: &recoil::Pose| forward_kinematics(c, p)[Body::Head.index()].position.y;
-        let ground = recoil::motion::retarget::ground_height(&e.clip, c);
-        assert!(ground.abs() < 1e-5, "{} grounded", e.name);
-        // Grounding is by the feet. Lying phases sit 2–6 cm into the floor (rigid capsules are
-        // thicker than the captured bodies' joints suggest); the landing of a fall and the roll
-        // over the back dip to −19 cm for a few frames (measured): a bound, not a goal.
-        let lowest = e
-            .clip
-            .poses()
-            .iter()
-            .map(|p| c.lowest_point(p))
-            .fold(f32::INFINITY, f32::min);
-        assert!(lowest > -0.2, "{} sinks {lowest} m", e.name);
+        // Cleaned at load (`motion::clean`): the body touches the floor (its lowest shape, over
+        // the frames' median, within 2.5 cm of it: no hovering) and no shape sinks under it.
+        let mut lows: Vec<f32> = e.clip.poses().iter().map(|p| c.lowest_point(p)).collect();
+        lows.sort_by(f32::total_cmp);
+        let (lowest, median) = (lows[0], lows[lows.len() / 2]);
+        assert!(lowest > -0.01, "{} sinks {lowest} m", e.name);
+        assert!(median < 0.025, "{} hovers {median} m", e.name);
         let heading =
             recoil::motion::HeadingFrame::from_root(first.root_position, first.rotations[0]);
         let travel = heading.to_local_vector(e.clip.root_travel());

@@ -198,7 +198,13 @@ fn an_opponents_punch_hits_and_the_opponent_idles_after() {
     assert!(
         matches!(
             contact,
-            Body::Chest | Body::Stomach | Body::Head | Body::UpperArmL | Body::UpperArmR
+            Body::Chest
+                | Body::Stomach
+                | Body::Head
+                | Body::UpperArmL
+                | Body::UpperArmR
+                | Body::ForearmL
+                | Body::ForearmR
         ),
         "{contact:?}"
     );
@@ -503,4 +509,32 @@ fn ten_thousand_actors_are_refused_not_an_out_of_memory_crash() {
     }
     assert_eq!(refused, Some((max, RuntimeError::TooManyActors(max))));
     stage.step(FRAME).unwrap();
+}
+
+#[test]
+fn a_ball_that_misses_leaves_the_base_motion_bit_identical() {
+    let spec = ActorSpec::default();
+    let mut quiet = Stage::new(reactor());
+    let a = quiet.add_actor(&spec).unwrap();
+    let mut thrown = Stage::new(reactor());
+    let b = thrown.add_actor(&spec).unwrap();
+    // Past the walker: 1.5 m to its side, along its path.
+    thrown
+        .throw(&Throw {
+            position: Vec3::new(1.5, 1.2, -3.0),
+            velocity: Vec3::new(0.0, 1.0, 8.0),
+            mass: 5.0,
+            radius: 0.11,
+        })
+        .unwrap();
+    for _ in 0..(2.0 / FRAME) as usize {
+        quiet.step(FRAME).unwrap();
+        thrown.step(FRAME).unwrap();
+        assert_eq!(
+            quiet.actor(a).unwrap().pose(),
+            thrown.actor(b).unwrap().pose()
+        );
+    }
+    assert_eq!(thrown.stats().hits, 0);
+    assert_eq!(thrown.actor(b).unwrap().state(), ActorState::Mocap);
 }

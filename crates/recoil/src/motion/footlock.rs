@@ -10,7 +10,7 @@ use crate::motion::ik::{LEGS, solve_leg};
 use crate::motion::{Pose, forward_kinematics};
 use crate::response::align::GroundTransform;
 use crate::response::blend::ease_in_out;
-use glam::Vec3;
+use glam::{Quat, Vec3};
 use serde::Serialize;
 
 /// Settings of the foot lock (defaults: the named constants below).
@@ -61,11 +61,37 @@ impl Default for FootLockConfig {
     }
 }
 
+/// A held foot: the point it pivots on (its lowest support point, where the motion rolls it:
+/// heel, flat, toe) stays put.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Lock {
+    /// The pivot's world position (its horizontal part is held).
+    pivot: Vec3,
+    /// The pivot in the foot's frame.
+    local: Vec3,
+    /// The foot's world rotation at the last call.
+    rotation: Quat,
+}
+
+impl Lock {
+    /// The held ankle for the foot at `rotation` pivoting on `local`: the pivot moved to the
+    /// new support point first (where the last call's foot had it), so nothing jumps.
+    fn ankle(&mut self, local: Vec3, rotation: Quat, height: f32) -> Vec3 {
+        if local != self.local {
+            self.pivot += self.rotation * (local - self.local);
+            self.local = local;
+        }
+        self.rotation = rotation;
+        let a = self.pivot - rotation * local;
+        Vec3::new(a.x, height, a.z)
+    }
+}
+
 /// One foot's lock.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct FootState {
-    /// Where the ankle is held (horizontal position; the height follows the motion).
-    locked: Option<Vec3>,
+    /// Held where it was put down (the height follows the motion).
+    locked: Option<Lock>,
     /// Letting go: the offset from the motion's ankle when it let go, and the time left, s.
     release: Option<(Vec3, f32)>,
 }
@@ -118,28 +144,34 @@ impl FootLocker {
             let length = character.joint_offsets[leg.shin.index()].length()
                 + character.joint_offsets[leg.foot.index()].length();
             let stretch = config.max_stretch * length;
-            let low = character.shapes[leg.foot.index()].lowest_point(t.position, t.rotation);
+            let shape = &character.shapes[leg.foot.index()];
+            let low = shape.lowest_point(t.position, t.rotation);
             let planted = low <= config.plant_height;
-            let flat = |p: Vec3| Vec3::new(p.x, ankle.y, p.z);
-            // Where the output has the ankle now (before this call's change of the motion).
-            let shown = match (foot.locked, foot.release) {
-                (Some(l), _) => Some(flat(l)),
-                (None, Some((offset, left))) => Some(config.stepping(ankle, offset, left)),
-                (None, None) => None,
-            };
+            // The support point lowest now, in the foot's frame.
+            let (points, count) = shape.support_points();
+            let pivot = points[..count]
+                .iter()
+                .map(|&(p, _)| p)
+                .min_by(|a, b| (t.rotation * *a).y.total_cmp(&(t.rotation * *b).y))
+                .unwrap_or(Vec3::ZERO);
             let mut target = None;
             // A foot stepping after letting go finishes its step before it locks again.
             if planted && foot.release.is_none() {
-                let lock = *foot.locked.get_or_insert(shown.unwrap_or(ankle));
-                let held = flat(lock);
+                let lock = foot.locked.get_or_insert(Lock {
+                    pivot: ankle + t.rotation * pivot,
+                    local: pivot,
+                    rotation: t.rotation,
+                });
+                let held = lock.ankle(pivot, t.rotation, ankle.y);
                 if held.distance(ankle) <= config.max_offset && hip.distance(held) <= stretch {
                     target = Some(held);
                 } else {
                     foot.locked = None;
                     foot.release = Some((held - ankle, config.release_s));
                 }
-            } else if let Some(l) = foot.locked.take() {
-                foot.release = Some((flat(l) - ankle, config.release_s));
+            } else if let Some(mut l) = foot.locked.take() {
+                let held = l.ankle(pivot, t.rotation, ankle.y);
+                foot.release = Some((held - ankle, config.release_s));
             }
             if target.is_none()
                 && let Some((offset, left)) = foot.release

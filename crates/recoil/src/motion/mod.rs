@@ -2,6 +2,7 @@
 //! export, and retargeting onto the character. See the crate's [conventions](crate#conventions).
 
 pub mod bvh;
+pub mod clean;
 pub mod clip;
 pub mod fk;
 pub mod footlock;

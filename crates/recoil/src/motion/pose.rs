@@ -80,3 +80,49 @@ pub fn rotation_angle_between(a: Quat, b: Quat) -> f32 {
     let chord = if a.dot(b) < 0.0 { a + b } else { a - b };
     4.0 * (0.5 * chord.length()).min(1.0).asin()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// World rotations of `p` (FK of the rotations alone).
+    fn world(p: &Pose) -> [Quat; BODY_COUNT] {
+        let mut w = [Quat::IDENTITY; BODY_COUNT];
+        for b in Body::ALL {
+            let parent = b.parent().map_or(Quat::IDENTITY, |q| w[q.index()]);
+            w[b.index()] = parent * p.rotations[b.index()];
+        }
+        w
+    }
+
+    #[test]
+    fn the_turn_limit_bounds_every_body_in_the_world_and_spares_the_free_ones() {
+        let a = Pose::identity(Vec3::ZERO);
+        let mut b = a;
+        // The chest turns 40° and the upper arm a further 40° the same way: 80° in the world.
+        b.rotations[Body::Chest.index()] = Quat::from_rotation_y(40f32.to_radians());
+        b.rotations[Body::UpperArmL.index()] = Quat::from_rotation_y(40f32.to_radians());
+        b.rotations[Body::ThighL.index()] = Quat::from_rotation_x(1.0);
+        b.root_position = Vec3::new(0.3, 0.0, 0.0);
+        let mut limited = b;
+        limited.limit_turn(&a, 10f32.to_radians(), |body| body == Body::ThighL);
+        let (wa, wl) = (world(&a), world(&limited));
+        for body in Body::ALL {
+            let turn = rotation_angle_between(wa[body.index()], wl[body.index()]).to_degrees();
+            if body != Body::ThighL {
+                assert!(turn <= 10.0 + 1e-3, "{body:?} turned {turn}°");
+            }
+        }
+        assert_eq!(
+            limited.rotations[Body::ThighL.index()],
+            b.rotations[Body::ThighL.index()]
+        );
+        assert_eq!(limited.root_position, b.root_position);
+        // Within the limit nothing changes.
+        let mut small = a;
+        small.rotations[Body::Head.index()] = Quat::from_rotation_x(0.05);
+        let before = small;
+        small.limit_turn(&a, 10f32.to_radians(), |_| false);
+        assert_eq!(small, before);
+    }
+}

@@ -66,8 +66,33 @@ impl Owner {
 /// punch): it pushes simulated characters it touches.
 const STRIKING: u128 = 1 << 99;
 
-/// Contact filter of every world with ragdolls: the bodies of one ragdoll never touch each
-/// other (the trunk capsules overlap; the joints hold them). Bodies of different ragdolls
+/// The pairs of one ragdoll's bodies that collide with each other while simulated: a forearm
+/// with the trunk, the head, the legs and the other arm; a shin or foot with the other leg's.
+/// (Joined bodies never collide; the trunk capsules overlap by construction, and the upper
+/// arms rest against the chest in most stances, so those pairs stay apart by the joints and
+/// limits alone.)
+pub fn self_collides(a: Body, b: Body) -> bool {
+    use Body::*;
+    let forearm = |x: Body| matches!(x, ForearmL | ForearmR);
+    let lower_leg = |x: Body| matches!(x, ShinL | FootL | ShinR | FootR);
+    let side = |x: Body| match x {
+        ShinL | FootL | ThighL | UpperArmL | ForearmL => 1,
+        ShinR | FootR | ThighR | UpperArmR | ForearmR => 2,
+        _ => 0,
+    };
+    let pair = |x: Body, y: Body| {
+        forearm(x)
+            && match y {
+                Pelvis | Stomach | Chest | Head => true,
+                ThighL | ThighR | ShinL | ShinR | FootL | FootR => true,
+                UpperArmL | UpperArmR | ForearmL | ForearmR => side(x) != side(y),
+            }
+    };
+    pair(a, b) || pair(b, a) || (lower_leg(a) && lower_leg(b) && side(a) != side(b))
+}
+
+/// Contact filter of every world with ragdolls: the bodies of one ragdoll touch each other
+/// only as [`self_collides`] says, and only while both are simulated. Bodies of different ragdolls
 /// touch; a kinematic character's bodies only *push* a simulated one when they strike
 /// ([`Ragdoll::set_striking`]) — otherwise the contact is reported (the runtime reads it as a
 /// hit) but not solved, so a clip played kinematically through a fallen body cannot shove it
@@ -78,14 +103,19 @@ impl PhysicsHooks for RagdollHooks {
     fn filter_contact_pair(&self, context: &PairFilterContext) -> Option<SolverFlags> {
         let data = |h: ColliderHandle| context.colliders[h].user_data;
         let (d1, d2) = (data(context.collider1), data(context.collider2));
-        let (Owner::Ragdoll { tag: a, .. }, Owner::Ragdoll { tag: b, .. }) =
-            (Owner::from_user_data(d1), Owner::from_user_data(d2))
+        let (
+            Owner::Ragdoll {
+                tag: a,
+                body: body_a,
+            },
+            Owner::Ragdoll {
+                tag: b,
+                body: body_b,
+            },
+        ) = (Owner::from_user_data(d1), Owner::from_user_data(d2))
         else {
             return Some(SolverFlags::COMPUTE_RIGID_IMPULSES);
         };
-        if a == b {
-            return None;
-        }
         let kinematic = |h: Option<RigidBodyHandle>| {
             h.and_then(|h| context.bodies.get(h))
                 .is_some_and(|b| b.is_kinematic())
@@ -94,6 +124,10 @@ impl PhysicsHooks for RagdollHooks {
             kinematic(context.rigid_body1),
             kinematic(context.rigid_body2),
         );
+        if a == b {
+            return (!k1 && !k2 && self_collides(body_a, body_b))
+                .then_some(SolverFlags::COMPUTE_RIGID_IMPULSES);
+        }
         let pushes = (k1 && d1 & STRIKING != 0) || (k2 && d2 & STRIKING != 0);
         if k1 != k2 && !pushes {
             return Some(SolverFlags::empty());
@@ -294,9 +328,11 @@ impl World {
         self.state.clone()
     }
 
-    /// Rewinds to a snapshot taken from this world.
+    /// Rewinds to a snapshot taken from this world (with a fresh pipeline: see
+    /// [`crate::runtime::Stage::restore`]).
     pub fn restore(&mut self, snapshot: &WorldState) {
         self.state = snapshot.clone();
+        self.pipeline = PhysicsPipeline::new();
     }
 }
 

@@ -542,20 +542,28 @@ impl Actor {
         self.ragdoll.set_kinematic_targets(state, &self.transforms);
     }
 
-    /// The output's last touches: the turn limit (`limit`: not while the output shows the
-    /// simulation; legs exempt, the foot lock moves them), then the foot lock.
-    fn finish_output(&mut self, reactor: &Reactor, pose: &mut Pose, dt: f32, limit: bool) {
+    /// The output's last touches: the turn limit (`kinematic`: not while the output shows
+    /// the simulation; legs exempt, the foot lock moves them), the foot lock, and (again not
+    /// for the simulation, whose shapes the floor holds up) no shape under the floor.
+    fn finish_output(&mut self, reactor: &Reactor, pose: &mut Pose, dt: f32, kinematic: bool) {
         let c = &reactor.library.character;
-        if limit {
+        let config = &reactor.config;
+        if kinematic {
             let legs = |b: Body| {
                 crate::motion::ik::LEGS
                     .iter()
                     .any(|l| [l.thigh, l.shin, l.foot].contains(&b))
             };
-            pose.limit_turn(&self.pose, reactor.config.max_turn_rate * dt, legs);
+            pose.limit_turn(&self.pose, config.max_turn_rate * dt, legs);
         }
-        if let Some(lock) = &reactor.config.foot_lock {
+        if let Some(lock) = &config.foot_lock {
             self.feet.apply(c, pose, dt, lock);
+        }
+        if let (true, Some(tolerance)) = (kinematic, config.floor_tolerance) {
+            let low = c.lowest_point(pose);
+            if low < -tolerance {
+                pose.root_position.y += -tolerance - low;
+            }
         }
     }
 

@@ -52,6 +52,9 @@ pub struct ReactorConfig {
     pub min_tail_s: f32,
     /// Foot locking of the output, or none.
     pub foot_lock: Option<FootLockConfig>,
+    /// The kinematic and blended output is raised so that no shape sinks deeper than this
+    /// under the floor, m (none: as the motions have it).
+    pub floor_tolerance: Option<f32>,
     /// Fastest any joint of the output turns while the output is kinematic or blending (not
     /// while it shows the simulation), rad/s: a crossfade between a flailing simulation and a
     /// clip would otherwise pop ([`Pose::limit_turn`]).
@@ -90,6 +93,8 @@ pub struct ReactorConfig {
     pub decide: bool,
 }
 
+/// Default [`ReactorConfig::floor_tolerance`], m.
+pub const DEFAULT_OUTPUT_FLOOR_TOLERANCE: f32 = 0.005;
 /// Default [`ReactorConfig::max_turn_rate`], rad/s: 18° per frame at 30 fps.
 pub const DEFAULT_MAX_TURN_RATE: f32 = 540.0 * std::f32::consts::PI / 180.0;
 /// Default [`ReactorConfig::join_lead_s`], s.
@@ -148,6 +153,7 @@ impl Default for ReactorConfig {
             join_lead_s: DEFAULT_JOIN_LEAD_S,
             min_tail_s: DEFAULT_MIN_TAIL_S,
             foot_lock: Some(FootLockConfig::default()),
+            floor_tolerance: Some(DEFAULT_OUTPUT_FLOOR_TOLERANCE),
             max_turn_rate: DEFAULT_MAX_TURN_RATE,
             with_exhaustive: false,
             lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,

@@ -853,9 +853,12 @@ impl Stage {
     }
 
     /// Rewinds this stage to `snapshot` (from [`Stage::snapshot`] of this or an identical
-    /// stage), keeping its own physics pipeline's warm scratch space: stepping on gives the same
-    /// bits as stepping the snapshot.
+    /// stage): stepping on gives the same bits as stepping the snapshot. The physics pipeline
+    /// starts afresh too, as the snapshot's does: rapier's pipeline carries solver scratch
+    /// from step to step that, with bodies of one character touching each other, changes the
+    /// last bits of a replay.
     pub fn restore(&mut self, snapshot: &Stage) {
+        self.pipeline = PhysicsPipeline::new();
         self.reactor = Arc::clone(&snapshot.reactor);
         self.state.clone_from(&snapshot.state);
         self.ground = snapshot.ground;

@@ -11,11 +11,17 @@ use crate::training::respond::Labelled;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+/// A choice whose entry's exhaustive D is within this share of the best counts as right for
+/// the tie-aware accuracy.
+pub const TIE_SHARE: f32 = 0.01;
+
 /// Accuracy over some rows.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Score {
     pub n: usize,
     pub accuracy: f64,
+    /// Right, or a near-tie of the label (its D within [`TIE_SHARE`] of the best).
+    pub tie_accuracy: f64,
     pub regret_median: f64,
     pub regret_p95: f64,
 }
@@ -25,6 +31,8 @@ pub struct Score {
 pub struct Evaluation {
     pub n: usize,
     pub accuracy: f64,
+    /// See [`Score::tie_accuracy`].
+    pub tie_accuracy: f64,
     /// Strategy of the true label → scores on its rows.
     pub per_strategy: BTreeMap<String, Score>,
     pub regret_median: f64,
@@ -43,15 +51,22 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
     s[((s.len() - 1) as f64 * q).round() as usize]
 }
 
-fn score(rows: &[(bool, f64)]) -> Score {
+/// One scored row: right, its regret, and right-or-tied.
+type Row = (bool, f64, bool);
+
+fn score(rows: &[Row]) -> Score {
     let regrets: Vec<f64> = rows.iter().map(|r| r.1).collect();
-    Score {
-        n: rows.len(),
-        accuracy: if rows.is_empty() {
+    let share = |hit: &dyn Fn(&Row) -> bool| {
+        if rows.is_empty() {
             0.0
         } else {
-            rows.iter().filter(|r| r.0).count() as f64 / rows.len() as f64
-        },
+            rows.iter().filter(|r| hit(r)).count() as f64 / rows.len() as f64
+        }
+    };
+    Score {
+        n: rows.len(),
+        accuracy: share(&|r| r.0),
+        tie_accuracy: share(&|r| r.2),
         regret_median: quantile(&regrets, 0.5),
         regret_p95: quantile(&regrets, 0.95),
     }
@@ -60,7 +75,7 @@ fn score(rows: &[(bool, f64)]) -> Score {
 /// Scores `classifier` on the hits of `data` (labels index `library`'s entries).
 pub fn evaluate(classifier: &dyn Classifier, data: &Dataset, library: &Library) -> Evaluation {
     let mut all = Vec::new();
-    let mut per: BTreeMap<String, Vec<(bool, f64)>> = BTreeMap::new();
+    let mut per: BTreeMap<String, Vec<Row>> = BTreeMap::new();
     let mut cost = Vec::new();
     for (_, h) in data.hits() {
         let t = std::time::Instant::now();
@@ -70,6 +85,7 @@ pub fn evaluate(classifier: &dyn Classifier, data: &Dataset, library: &Library) 
         let r = (
             p == Some(label),
             p.map_or(f64::INFINITY, |k| h.regret_of(k) as f64),
+            p.is_some_and(|k| h.ties(k, TIE_SHARE)),
         );
         all.push(r);
         let strategy = library
@@ -82,6 +98,7 @@ pub fn evaluate(classifier: &dyn Classifier, data: &Dataset, library: &Library) 
     Evaluation {
         n: s.n,
         accuracy: s.accuracy,
+        tie_accuracy: s.tie_accuracy,
         per_strategy: per.into_iter().map(|(k, v)| (k, score(&v))).collect(),
         regret_median: s.regret_median,
         regret_p95: s.regret_p95,

@@ -88,6 +88,10 @@ pub struct MotionMeasures {
     pub self_penetration_m: f32,
     /// The pair of bodies of [`MotionMeasures::self_penetration_m`].
     pub self_penetration_pair: Option<(Body, Body)>,
+    /// The frame of [`MotionMeasures::self_penetration_m`].
+    pub self_penetration_frame: usize,
+    /// The frame of [`MotionMeasures::lowest_m`].
+    pub lowest_frame: usize,
     /// Largest turn of a body's long axis between two frames, degrees.
     pub max_turn_deg: f32,
     /// The body of [`MotionMeasures::max_turn_deg`].
@@ -204,12 +208,17 @@ pub fn measure_motion(
         ..MotionMeasures::default()
     };
     for (f, frame) in frames.iter().enumerate().skip(from) {
-        m.lowest_m = m.lowest_m.min(lowest_point(character, frame));
+        let low = lowest_point(character, frame);
+        if low < m.lowest_m {
+            m.lowest_m = low;
+            m.lowest_frame = f;
+        }
         for &(a, b) in &pairs {
             let d = penetration(character, frame, a, b);
             if d > m.self_penetration_m {
                 m.self_penetration_m = d;
                 m.self_penetration_pair = Some((a, b));
+                m.self_penetration_frame = f;
             }
         }
         if f > from && f > pop_from {
@@ -226,28 +235,6 @@ pub fn measure_motion(
     }
     m.foot_slide_m = foot_slide(character, frames, from);
     m
-}
-
-/// Points of a foot's shape that can carry weight, in its body frame: a box's eight corners,
-/// a capsule's two end centres or a sphere's centre (lowered by the radius).
-fn support_points(shape: &Shape) -> Vec<(Vec3, f32)> {
-    match *shape {
-        Shape::Cuboid {
-            center,
-            half_extents,
-        } => (0..8)
-            .map(|k| {
-                let sign = Vec3::new(
-                    if k & 1 == 0 { -1.0 } else { 1.0 },
-                    if k & 2 == 0 { -1.0 } else { 1.0 },
-                    if k & 4 == 0 { -1.0 } else { 1.0 },
-                );
-                (center + sign * half_extents, 0.0)
-            })
-            .collect(),
-        Shape::Capsule { a, b, radius } => vec![(a, radius), (b, radius)],
-        Shape::Sphere { center, radius } => vec![(center, radius)],
-    }
 }
 
 /// Planted-foot slide: between consecutive frames, each foot whose shape has support points
@@ -272,7 +259,8 @@ pub fn foot_slide_per_frame(
 ) -> Vec<f32> {
     let mut slide = vec![0.0; frames.len()];
     for foot in [Body::FootL, Body::FootR] {
-        let points = support_points(&character.shapes[foot.index()]);
+        let (points, count) = character.shapes[foot.index()].support_points();
+        let points = &points[..count];
         for f in 1..frames.len() {
             let (t0, t1) = (frames[f - 1][foot.index()], frames[f][foot.index()]);
             let least = points
@@ -384,8 +372,11 @@ pub struct ResponseQuality {
     /// Planted-foot slide after contact by the actor's state at each frame (mocap, ragdoll,
     /// lookahead, blend, clip, recovery, get_up), m.
     pub slide_by_state: std::collections::BTreeMap<&'static str, f32>,
-    /// The actor's state where the largest per-frame turn happens.
+    /// The actor's state where the largest per-frame turn, the deepest self-penetration and
+    /// the lowest point happen.
     pub pop_state: Option<&'static str>,
+    pub self_penetration_state: Option<&'static str>,
+    pub lowest_state: Option<&'static str>,
     /// Longest span with pelvis and feet still within 1.5 s of contact, s.
     pub still_s: f32,
     /// Seconds of output motion after contact.
@@ -441,6 +432,8 @@ pub fn judge(
         motion: MotionMeasures::default(),
         slide_by_state: Default::default(),
         pop_state: None,
+        self_penetration_state: None,
+        lowest_state: None,
         still_s: 0.0,
         seconds: 0.0,
     };
@@ -484,10 +477,10 @@ pub fn judge(
         }
     }
     q.motion = measure_motion(character, &frames, b, at(POP_FROM_S));
-    q.pop_state = response
-        .states
-        .get(q.motion.max_turn_frame)
-        .map(|s| s.name());
+    let state = |f: usize| response.states.get(f).map(|s| s.name());
+    q.pop_state = state(q.motion.max_turn_frame);
+    q.self_penetration_state = state(q.motion.self_penetration_frame);
+    q.lowest_state = state(q.motion.lowest_frame);
     for (f, slide) in foot_slide_per_frame(character, &frames)
         .into_iter()
         .enumerate()
@@ -580,7 +573,7 @@ pub fn quality_scenario(library: &Library, config: &QualityConfig, index: u64) -
     let base = match config.base {
         BaseChoice::Walk => BaseKind::Walk,
         BaseChoice::Idle => BaseKind::Idle,
-        BaseChoice::Either if index % 2 == 0 => BaseKind::Walk,
+        BaseChoice::Either if index.is_multiple_of(2) => BaseKind::Walk,
         BaseChoice::Either => BaseKind::Idle,
     };
     let sectors = (360.0 / AZIMUTH_STEP_DEG) as u64;

@@ -75,7 +75,8 @@ pub struct Response {
     /// The base motion from the scenario's start to contact.
     pub before: Vec<Pose>,
     /// From contact on: simulation, blend, clip, recovery, back on the base motion (on a miss:
-    /// empty, the base motion is all in `before`).
+    /// the last frame of `before` alone — a clip holds at least one frame — and the base
+    /// motion is all in `before`).
     pub motion: Clip,
     /// The actor's state at each frame of `before` then `motion`.
     pub states: Vec<ActorState>,
@@ -118,6 +119,14 @@ impl Labelled {
             .iter()
             .map(|a| a.error)
             .fold(f32::INFINITY, f32::min)
+    }
+
+    /// True when `entry`'s exhaustive optimum is within `share` of the best entry's D (a
+    /// near-tie: choosing it is as good as the label).
+    pub fn ties(&self, entry: usize, share: f32) -> bool {
+        self.exhaustive
+            .get(entry)
+            .is_some_and(|a| a.error <= self.best_error() * (1.0 + share))
     }
 
     /// The regret of choosing `entry` with the optimised alignment.

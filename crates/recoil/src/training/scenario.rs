@@ -55,7 +55,12 @@ pub enum BaseChoice {
 pub enum Striker {
     Ball,
     Opponent,
+    /// An opponent's punch one time in [`BOTH_OPPONENT_EVERY`] (drawn), else a ball.
+    Both,
 }
+
+/// In a [`Striker::Both`] distribution, one scenario in this many is an opponent's punch.
+pub const BOTH_OPPONENT_EVERY: u32 = 8;
 
 /// A distribution of impacts: uniform over each range.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -105,7 +110,8 @@ impl ScenarioDistribution {
     }
 
     /// A distribution by name: `walk`, `idle`, `mixed` (balls), `opponent-walk`,
-    /// `opponent-idle`.
+    /// `opponent-idle`, `runtime` (walk or idle; balls, and one opponent's punch in
+    /// [`BOTH_OPPONENT_EVERY`]: what the runtime's shipped model is trained on).
     pub fn named(name: &str) -> Option<ScenarioDistribution> {
         Some(match name {
             "walk" => ScenarioDistribution::balls(BaseChoice::Walk),
@@ -113,6 +119,10 @@ impl ScenarioDistribution {
             "mixed" => ScenarioDistribution::balls(BaseChoice::Either),
             "opponent-walk" => ScenarioDistribution::opponents(BaseChoice::Walk),
             "opponent-idle" => ScenarioDistribution::opponents(BaseChoice::Idle),
+            "runtime" => ScenarioDistribution {
+                striker: Striker::Both,
+                ..ScenarioDistribution::balls(BaseChoice::Either)
+            },
             _ => return None,
         })
     }
@@ -146,8 +156,19 @@ impl ScenarioDistribution {
         } else {
             self.targets[rng.random_range(0..self.targets.len())]
         };
-        let impact = match self.striker {
-            Striker::Ball => Impact::Ball(Ball {
+        let striker = match self.striker {
+            Striker::Both if rng.random_range(0..BOTH_OPPONENT_EVERY) == 0 => Striker::Opponent,
+            Striker::Both => Striker::Ball,
+            s => s,
+        };
+        let target = match (self.striker, striker) {
+            (Striker::Both, Striker::Opponent) => {
+                PUNCH_TARGETS[rng.random_range(0..PUNCH_TARGETS.len())]
+            }
+            _ => target,
+        };
+        let impact = match striker {
+            Striker::Both | Striker::Ball => Impact::Ball(Ball {
                 mass,
                 radius,
                 speed,
