@@ -160,12 +160,11 @@ pub fn cmd_quality(
 
 fn row_line(q: &ResponseQuality) -> String {
     format!(
-        "#{} {} {} {}{} on the {} ({:.0} N·s) from the {} → {}{} fm {:.0}: dir {:+.2} m, give {}, slide {:.2} m, low {:+.3} m, self {:.3} m, pop {:.0}°, still {:.2} s",
+        "#{} {} {} aimed at the {}, hit the {} ({:.0} N·s) from the {} → {}{} fm {:.0}: dir {:+.2} m, give {}, slide {:.2} m, low {:+.3} m, self {:.3} m, pop {:.0}°, still {:.2} s",
         q.index,
         q.base.name(),
         q.striker,
         q.target.name(),
-        "",
         q.hit.map_or("-", |h| h.0.name()),
         q.hit.map_or(0.0, |h| h.1),
         q.sector.map_or("-", Sector::name),

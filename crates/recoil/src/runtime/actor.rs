@@ -408,9 +408,9 @@ impl Actor {
                     frame: plan.fm + (f - plan.fs),
                     place,
                 };
-                let c = &reactor.library.character;
-                self.ragdoll
-                    .make_kinematic(state, &forward_kinematics(c, &play.pose(reactor)));
+                // From where the output is (the blend's end, feet locked), not the raw clip:
+                // the kinematic bodies then move on from there without a jump.
+                self.ragdoll.make_kinematic(state, &self.transforms);
                 self.mode = Mode::Kinematic {
                     play,
                     transition: None,

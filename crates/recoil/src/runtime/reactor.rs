@@ -78,7 +78,8 @@ pub struct ReactorConfig {
     /// The same striker (ball or actor) touching the same actor again within this long is the
     /// same hit, s.
     pub rehit_cooldown_s: f32,
-    /// A ball slower than this cannot hit a character still playing motion, m/s.
+    /// A ball slower than this (relative to the body it touches) cannot hit a character still
+    /// playing motion, m/s.
     pub min_hit_speed: f32,
     /// Private look-ahead steps run per live physics step after a contact: enough that the
     /// whole search span (≈ 1.13 s) is simulated before the decision (0.2 s).
@@ -128,8 +129,9 @@ pub const DEFAULT_MAX_BALLS: usize = 1000;
 pub const DEFAULT_HIT_IMPULSE_NS: f32 = 5.0;
 /// Default re-hit cooldown, s.
 pub const DEFAULT_REHIT_COOLDOWN_S: f32 = 0.4;
-/// Default slowest hitting ball, m/s.
-pub const DEFAULT_MIN_HIT_SPEED: f32 = 1.0;
+/// Default slowest hitting ball, m/s: a ball rolling slower than a brisk walk — kicked about by
+/// the character's own get-up — is no hit (the slowest throws, 3 m/s, arrive faster).
+pub const DEFAULT_MIN_HIT_SPEED: f32 = 2.0;
 /// Default look-ahead steps per live step: 1.13 s of look-ahead in 0.19 s of live time, before
 /// the decision at 0.2 s.
 pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 6;

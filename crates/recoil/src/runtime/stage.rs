@@ -77,6 +77,9 @@ struct BallState {
     mass: f32,
     /// Stage time of the throw, s.
     thrown: f64,
+    /// Its velocity before the physics step now running, m/s (what it came in with, before a
+    /// character's motion kicked it).
+    incoming: Vec3,
 }
 
 /// What one `step` call did.
@@ -399,6 +402,7 @@ impl Stage {
             handle,
             mass: throw.mass,
             thrown: self.time,
+            incoming: throw.velocity,
         });
         self.stats.balls_thrown += 1;
         Ok(id)
@@ -517,6 +521,9 @@ impl Stage {
         let cooldown = r.config.rehit_cooldown_s as f64;
         // Balls about to touch a character still playing motion: it turns dynamic first.
         {
+            for ball in &mut self.balls {
+                ball.incoming = self.state.bodies[ball.handle.body].linvel();
+            }
             let query = ragdoll_query(&self.state);
             for ball in &self.balls {
                 let speed = self.state.bodies[ball.handle.body].linvel().length();
@@ -536,7 +543,12 @@ impl Stage {
                 let Ok(i) = self.actors.binary_search_by_key(&ActorId(tag), |a| a.id) else {
                     continue;
                 };
-                if !self.actors[i].is_dynamic() {
+                let a = &self.actors[i];
+                let speed = hit_speed(
+                    ball.incoming,
+                    self.state.bodies[a.ragdoll.bodies[body.index()]].linvel(),
+                );
+                if !a.is_dynamic() && speed >= r.config.min_hit_speed {
                     self.hits.push((i, body, BALL_KEY | ball.id.0 as u64));
                 }
             }
@@ -693,11 +705,13 @@ impl Stage {
                         continue;
                     };
                     let key = BALL_KEY | ball as u64;
+                    let touched =
+                        self.state.bodies[self.actors[i].ragdoll.bodies[body.index()]].linvel();
                     let speed = self
                         .balls
                         .iter()
                         .find(|b| b.id.0 == ball)
-                        .map_or(0.0, |b| self.state.bodies[b.handle.body].linvel().length());
+                        .map_or(0.0, |b| hit_speed(b.incoming, touched));
                     // A ball at rest is kicked, not a hit; a flying one hits a character still
                     // playing motion (the cast missed it), and a simulated one hard enough.
                     let hit = if self.actors[i].is_dynamic() {
@@ -885,6 +899,14 @@ impl Stage {
         }
         (finite, calm)
     }
+}
+
+/// How fast a ball with `incoming` velocity (before the step) comes at a character's body
+/// moving at `body`, m/s: the lesser of its own speed and its speed relative to the body (a
+/// ball resting on a character, carried along by its motion or kicked by it is not thrown at
+/// it).
+fn hit_speed(incoming: Vec3, body: Vec3) -> f32 {
+    incoming.length().min((incoming - body).length())
 }
 
 /// Thighs, shins and feet.
