@@ -17,9 +17,9 @@ use std::path::Path;
 const WORST_DRAWN: usize = 10;
 /// Panels of a worst response's filmstrip.
 const WORST_PANELS: usize = 16;
-/// A worst response's filmstrip starts this many frames before contact and spans this long
-/// after it, s.
+/// A worst response's filmstrip starts this many frames before contact ...
 const STRIP_LEAD_FRAMES: usize = 3;
+/// ... and spans this long after it, s.
 const STRIP_SPAN_S: f32 = 2.5;
 
 pub fn cmd_library_quality(library: &Library, json: bool) -> Result<()> {
