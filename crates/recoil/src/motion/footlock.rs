@@ -92,19 +92,36 @@ impl Lock {
 struct FootState {
     /// Held where it was put down (the height follows the motion).
     locked: Option<Lock>,
-    /// Letting go: the offset from the motion's ankle when it let go, and the time left, s.
-    release: Option<(Vec3, f32)>,
+    /// Letting go: the offset from the motion's ankle when it let go, the time left (s), and
+    /// where the motion's ankle was then.
+    release: Option<Release>,
+}
+
+/// A foot letting go of its lock.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Release {
+    /// From the motion's ankle to the held one when it let go (horizontal), m.
+    offset: Vec3,
+    /// Time left, s.
+    left: f32,
+    /// The motion's ankle when it let go.
+    from: Vec3,
 }
 
 impl FootLockConfig {
-    /// Where a foot letting go shows its ankle: `offset` (horizontal) from the motion's
-    /// `ankle`, eased out over the release, lifted in an arc.
-    fn stepping(&self, ankle: Vec3, offset: Vec3, left: f32) -> Vec3 {
-        let u = (left / self.release_s.max(1e-6)).clamp(0.0, 1.0);
+    /// Where a foot letting go shows its ankle, given the motion's `ankle` now and the lowest
+    /// point of the motion's foot, `sole` (m, negative under the floor): the offset eased out
+    /// over the release, lifted in an arc above the floor — the higher the longer the step,
+    /// counting the way the motion itself drags the foot meanwhile.
+    fn stepping(&self, ankle: Vec3, sole: f32, r: &Release) -> Vec3 {
+        let u = (r.left / self.release_s.max(1e-6)).clamp(0.0, 1.0);
+        let dragged = Vec3::new(ankle.x - r.from.x, 0.0, ankle.z - r.from.z).length();
         let lift = self.step_height
-            * (offset.length() / self.full_step.max(1e-6)).min(1.0)
+            * ((r.offset.length() + dragged) / self.full_step.max(1e-6)).min(1.0)
             * (std::f32::consts::PI * u).sin();
-        ankle + offset * ease_in_out(u) + Vec3::Y * lift
+        let base = ankle.y - sole.min(0.0);
+        let p = ankle + r.offset * ease_in_out(u);
+        Vec3::new(p.x, base + lift, p.z)
     }
 }
 
@@ -167,18 +184,26 @@ impl FootLocker {
                     target = Some(held);
                 } else {
                     foot.locked = None;
-                    foot.release = Some((held - ankle, config.release_s));
+                    foot.release = Some(Release {
+                        offset: held - ankle,
+                        left: config.release_s,
+                        from: ankle,
+                    });
                 }
             } else if let Some(mut l) = foot.locked.take() {
                 let held = l.ankle(pivot, t.rotation, ankle.y);
-                foot.release = Some((held - ankle, config.release_s));
+                foot.release = Some(Release {
+                    offset: held - ankle,
+                    left: config.release_s,
+                    from: ankle,
+                });
             }
             if target.is_none()
-                && let Some((offset, left)) = foot.release
+                && let Some(mut r) = foot.release
             {
-                target = Some(config.stepping(ankle, offset, left));
-                let left = left - dt;
-                foot.release = (left > 0.0).then_some((offset, left));
+                target = Some(config.stepping(ankle, low, &r));
+                r.left -= dt;
+                foot.release = (r.left > 0.0).then_some(r);
             }
             if let Some(target) = target {
                 solve_leg(character, pose, *leg, target, t.rotation);
@@ -262,6 +287,39 @@ mod tests {
             }
         }
         assert!(worst < 0.01, "a planted foot travelled {worst} m");
+    }
+
+    /// A blend that drags the whole stance a metre sideways in a third of a second: the feet
+    /// cannot be held, so they step — off the floor while they travel — and end where the
+    /// motion has them.
+    #[test]
+    fn a_foot_dragged_too_far_steps_instead_of_sliding() {
+        let lib = Library::embedded().unwrap();
+        let c = &lib.character;
+        let idle = lib.base(crate::library::BaseKind::Idle).unwrap();
+        let mut stand = idle.clip.poses()[0];
+        stand.root_position.y -= 0.02;
+        let config = FootLockConfig::default();
+        let mut locker = FootLocker::default();
+        let (mut highest, mut last) = (0.0f32, None);
+        let frames = 10;
+        for f in 0..=frames + 12 {
+            let s = ease_in_out(f as f32 / frames as f32);
+            let mut pose = stand;
+            pose.root_position.x += 1.0 * s;
+            let motion = forward_kinematics(c, &pose)[Body::FootL.index()];
+            locker.apply(c, &mut pose, 1.0 / 30.0, &config);
+            let t = forward_kinematics(c, &pose)[Body::FootL.index()];
+            highest =
+                highest.max(c.shapes[Body::FootL.index()].lowest_point(t.position, t.rotation));
+            last = Some((t.position, motion.position));
+        }
+        assert!(
+            highest > 0.03,
+            "the foot never left the floor ({highest} m)"
+        );
+        let (out, motion) = last.unwrap();
+        assert!(out.distance(motion) < 0.01, "{out} vs {motion}");
     }
 
     #[test]

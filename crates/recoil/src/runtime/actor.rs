@@ -543,8 +543,9 @@ impl Actor {
     }
 
     /// The output's last touches: the turn limit (`kinematic`: not while the output shows
-    /// the simulation; legs exempt, the foot lock moves them), the foot lock, and (again not
-    /// for the simulation, whose shapes the floor holds up) no shape under the floor.
+    /// the simulation, so a hit is never slowed; legs exempt, the foot lock moves them), the
+    /// foot lock, and no shape under the floor (the simulation's contacts let shapes sink a
+    /// few centimetres in a hard landing; the output does not show it).
     fn finish_output(&mut self, reactor: &Reactor, pose: &mut Pose, dt: f32, kinematic: bool) {
         let c = &reactor.library.character;
         let config = &reactor.config;
@@ -559,7 +560,7 @@ impl Actor {
         if let Some(lock) = &config.foot_lock {
             self.feet.apply(c, pose, dt, lock);
         }
-        if let (true, Some(tolerance)) = (kinematic, config.floor_tolerance) {
+        if let Some(tolerance) = config.floor_tolerance {
             let low = c.lowest_point(pose);
             if low < -tolerance {
                 pose.root_position.y += -tolerance - low;

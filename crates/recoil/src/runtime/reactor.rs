@@ -52,8 +52,8 @@ pub struct ReactorConfig {
     pub min_tail_s: f32,
     /// Foot locking of the output, or none.
     pub foot_lock: Option<FootLockConfig>,
-    /// The kinematic and blended output is raised so that no shape sinks deeper than this
-    /// under the floor, m (none: as the motions have it).
+    /// The output is raised so that no shape sinks deeper than this under the floor, m
+    /// (none: as the motions and the simulation have it).
     pub floor_tolerance: Option<f32>,
     /// Fastest any joint of the output turns while the output is kinematic or blending (not
     /// while it shows the simulation), rad/s: a crossfade between a flailing simulation and a
