@@ -294,7 +294,8 @@ fn the_same_inputs_give_the_same_bits_and_a_snapshot_replays_them() {
     for (k, f) in (31..120).enumerate() {
         assert_eq!(busy_frame(&mut a, &ids, f), after[k], "restored frame {f}");
     }
-    assert!(a.stats().decisions >= 3);
+    let stats = a.stats();
+    assert!(stats.hits >= 3 && stats.decisions >= 2, "{stats:?}");
 }
 
 #[test]
