@@ -54,17 +54,25 @@ enum Command {
     /// Retarget a BVH file onto the character and write it as BVH.
     Import {
         /// The BVH file to import.
-        file: PathBuf,
-        /// Joint map (TOML; character joint → source joint). Default: CMU/cgspeed names, or the
-        /// character's own names for a file recoil exported.
+        #[arg(required_unless_present = "list_maps")]
+        file: Option<PathBuf>,
+        /// Joint map (TOML; character joint → source joint). Default: the built-in map that fits
+        /// the file (see --list-maps), or the character's own names for a file recoil exported.
         #[arg(long, value_name = "MAP.toml")]
         map: Option<PathBuf>,
+        /// List the built-in joint maps and the rigs they fit.
+        #[arg(long)]
+        list_maps: bool,
         /// Metres per source unit (default: the map's `scale`, else inferred from the height).
         #[arg(long)]
         scale: Option<f32>,
         /// Where to write the retargeted BVH.
-        #[arg(long, value_name = "OUT.bvh")]
-        out: PathBuf,
+        #[arg(long, value_name = "OUT.bvh", required_unless_present = "list_maps")]
+        out: Option<PathBuf>,
+        /// Refuse a `Frames:` header that miscounts the data and a torn last row (by default
+        /// the complete rows are read, with a warning).
+        #[arg(long)]
+        strict: bool,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -503,12 +511,30 @@ fn run(cli: Cli) -> Result<()> {
         ),
         Command::Library { character, json } => cmd_library(&library, character, json),
         Command::Import {
-            file,
+            list_maps: true,
+            json,
+            ..
+        } => cmd_list_maps(json),
+        Command::Import {
+            file: Some(file),
+            out: Some(out),
             map,
             scale,
-            out,
+            strict,
             json,
-        } => cmd_import(&library.character, &file, map.as_deref(), scale, &out, json),
+            ..
+        } => cmd_import(
+            &library.character,
+            &file,
+            &ImportArgs {
+                map: map.as_deref(),
+                scale,
+                strict,
+            },
+            &out,
+            json,
+        ),
+        Command::Import { .. } => bail!("give FILE and --out OUT.bvh (or --list-maps)"),
         Command::Export {
             clip,
             mirror,
@@ -649,7 +675,12 @@ fn run(cli: Cli) -> Result<()> {
             let mut clip = match (clip, bvh) {
                 (Some(name), _) => library.clip(&name, mirror)?,
                 (None, Some(file)) => {
-                    let clip = import_file(&library.character, &file, map.as_deref(), None)?;
+                    let args = ImportArgs {
+                        map: map.as_deref(),
+                        scale: None,
+                        strict: false,
+                    };
+                    let clip = import_file(&library.character, &file, &args)?.clip;
                     if mirror {
                         recoil::motion::mirror_clip(&clip)
                     } else {
@@ -700,46 +731,96 @@ fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn import_file(
-    character: &Character,
-    file: &Path,
-    map: Option<&Path>,
+/// How `recoil import` (and `render --bvh`) read a file.
+struct ImportArgs<'a> {
+    map: Option<&'a Path>,
     scale: Option<f32>,
-) -> Result<Clip> {
-    let bvh = Bvh::from_file(file)?;
-    let map = match map {
+    strict: bool,
+}
+
+/// What [`import_file`] read and how.
+struct Imported {
+    clip: Clip,
+    /// What reading forgave (each also printed on stderr as one `recoil: warning:` line).
+    warnings: Vec<String>,
+    /// The map used: the file given, a built-in's name, or `character` (recoil's own
+    /// skeleton).
+    map: String,
+}
+
+/// `file` retargeted onto `character` (without `--map`: through the built-in map that fits
+/// it, named on stderr).
+fn import_file(character: &Character, file: &Path, args: &ImportArgs) -> Result<Imported> {
+    use recoil::motion::retarget::{MapChoice, detect_map};
+    let bvh = Bvh::from_file_with(file, args.strict)?;
+    let warnings: Vec<String> = bvh.warnings.iter().map(|w| w.to_string()).collect();
+    for w in &warnings {
+        eprintln!("recoil: warning: {w}");
+    }
+    let (map, used) = match args.map {
         Some(m) => {
             let text = std::fs::read_to_string(m)
                 .with_context(|| format!("cannot read joint map {}", m.display()))?;
-            Some(JointMap::from_toml(&text, &m.display().to_string())?)
+            (
+                Some(JointMap::from_toml(&text, &m.display().to_string())?),
+                m.display().to_string(),
+            )
         }
-        None => None,
+        None => match detect_map(&bvh).with_context(|| file.display().to_string())? {
+            MapChoice::CharacterSkeleton => (None, "character".to_string()),
+            MapChoice::Builtin { name, map } => {
+                eprintln!("recoil: no --map given: the built-in '{name}' map fits");
+                (Some(map), name.to_string())
+            }
+        },
     };
     let name = file
         .file_stem()
         .map_or("imported".into(), |s| s.to_string_lossy().into_owned());
     let options = RetargetOptions {
-        scale,
+        scale: args.scale,
         ..RetargetOptions::default()
     };
-    import(&bvh, map.as_ref(), character, &options, &name)
-        .with_context(|| file.display().to_string())
+    let clip = import(&bvh, map.as_ref(), character, &options, &name)
+        .with_context(|| file.display().to_string())?;
+    Ok(Imported {
+        clip,
+        warnings,
+        map: used,
+    })
+}
+
+/// `recoil import --list-maps`.
+fn cmd_list_maps(json: bool) -> Result<()> {
+    let maps = recoil::motion::retarget::BUILTIN_MAPS;
+    let value = json!({"maps": maps.iter().map(|m| json!({"name": m.name, "covers": m.covers})).collect::<Vec<_>>()});
+    report(json, value, || {
+        maps.iter()
+            .map(|m| format!("{:<10} {}", m.name, m.covers))
+            .collect::<Vec<_>>()
+            .join("\n")
+    })
 }
 
 fn cmd_import(
     character: &Character,
     file: &Path,
-    map: Option<&Path>,
-    scale: Option<f32>,
+    args: &ImportArgs,
     out: &Path,
     json: bool,
 ) -> Result<()> {
-    let clip = import_file(character, file, map, scale)?;
+    let Imported {
+        clip,
+        warnings,
+        map,
+    } = import_file(character, file, args)?;
     write_file(out, write_clip(&clip, character).as_bytes())?;
     let value = json!({
         "input": file.display().to_string(),
         "output": out.display().to_string(),
+        "map": map,
         "clip": clip_json(&clip),
+        "warnings": warnings,
     });
     report(json, value, || {
         format!(

@@ -16,8 +16,9 @@ fn library() -> &'static Library {
 
 const SMALL: &str = "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n\tJOINT Leg\n\t{\n\t\tOFFSET 0 -1 0\n\t\tCHANNELS 3 Xrotation Yrotation Zrotation\n\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 -1 0\n\t\t}\n\t}\n}\nMOTION\nFrames: 2\nFrame Time: 0.5\n0 1 0 90 0 0 10 20 30\n1 1 0 0 90 0 0 0 0\n";
 
+/// The error of a strict read (what a lenient read forgives is tested on its own).
 fn parse_err(text: &str) -> (usize, BvhErrorKind) {
-    let e = Bvh::parse(text.as_bytes(), "bad.bvh").expect_err("must fail");
+    let e = Bvh::parse_with(text.as_bytes(), "bad.bvh", true).expect_err("must fail");
     let shown = e.to_string();
     assert!(shown.starts_with("bad.bvh"), "{shown}");
     assert!(!shown.contains('\n'), "one line: {shown}");
@@ -210,6 +211,53 @@ fn truncated_files() {
         ),
         "{kind:?}"
     );
+}
+
+#[test]
+fn a_lenient_read_forgives_a_miscounted_header_and_a_torn_last_row() {
+    use recoil::motion::bvh::BvhWarningKind;
+    let read = |text: &str| Bvh::parse(text.as_bytes(), "lenient.bvh").unwrap();
+    // One frame more than declared (the widely used importer test file's off-by-one).
+    let b = read(&SMALL.replace("Frames: 2", "Frames: 1"));
+    assert_eq!(b.frame_count(), 2);
+    assert_eq!(
+        b.warnings
+            .iter()
+            .map(|w| w.kind.clone())
+            .collect::<Vec<_>>(),
+        vec![BvhWarningKind::FrameCount {
+            declared: 1,
+            found: 2
+        }]
+    );
+    assert_eq!(b.warnings[0].line, 17);
+    // Fewer than declared: the complete rows.
+    let b = read(&SMALL.replace("Frames: 2", "Frames: 3"));
+    assert_eq!(b.frame_count(), 2);
+    // A last row cut short is dropped; the header then matches, so one warning.
+    let torn = &SMALL[..SMALL.len() - 6];
+    let b = read(&torn.replace("Frames: 2", "Frames: 1"));
+    assert_eq!(b.frame_count(), 1);
+    assert_eq!(
+        b.warnings[0].kind,
+        BvhWarningKind::TornLastRow {
+            found: 6,
+            expected: 9
+        }
+    );
+    assert!(b.warnings[0].to_string().starts_with("lenient.bvh:20: "));
+    // The clean file has no warnings and reads the same either way.
+    assert!(read(SMALL).warnings.is_empty());
+    assert_eq!(
+        read(SMALL),
+        Bvh::parse_with(SMALL.as_bytes(), "lenient.bvh", true).unwrap()
+    );
+    // A bad row in the middle is still an error, and so is a file whose only row is torn.
+    assert!(Bvh::parse(SMALL.replace("10 20 30\n", "10 20\n").as_bytes(), "x.bvh").is_err());
+    let only = SMALL
+        .replace("1 1 0 0 90 0 0 0 0\n", "")
+        .replace("Frames: 2", "Frames: 1");
+    assert!(Bvh::parse(&only.as_bytes()[..only.len() - 6], "x.bvh").is_err());
 }
 
 #[test]

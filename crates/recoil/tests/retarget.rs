@@ -304,3 +304,87 @@ fn unmapped_character_joints_keep_the_identity() {
         );
     }
 }
+
+/// The CMU walk's text with every joint renamed by `rename`.
+fn renamed_walk(rename: impl Fn(&str) -> String) -> Bvh {
+    let path = "cmu/35_04_walk_30fps.bvh";
+    let text = std::str::from_utf8(embedded_file(path).unwrap()).unwrap();
+    let out: String = text
+        .lines()
+        .map(|l| {
+            let t = l.trim_start();
+            match t.split_once(' ') {
+                Some((kw @ ("ROOT" | "JOINT"), name)) => {
+                    format!("{}{kw} {}\n", &l[..l.len() - t.len()], rename(name.trim()))
+                }
+                _ => format!("{l}\n"),
+            }
+        })
+        .collect();
+    Bvh::parse(out.as_bytes(), "renamed.bvh").unwrap()
+}
+
+#[test]
+fn a_mixamo_prefixed_rig_is_detected_and_imports_without_a_map() {
+    use recoil::motion::retarget::{MapChoice, detect_map};
+    let c = &library().character;
+    // Mixamo: a `mixamorig:` namespace on every joint, and HumanIK names (no Neck1).
+    let mixamo = renamed_walk(|n| match n {
+        "Neck1" => "mixamorig:NeckTwist".to_string(),
+        n => format!("mixamorig:{n}"),
+    });
+    assert!(matches!(
+        detect_map(&mixamo),
+        Ok(MapChoice::Builtin {
+            name: "humanik",
+            ..
+        })
+    ));
+    let clip = import(&mixamo, None, c, &RetargetOptions::default(), "mixamo").unwrap();
+    // The legs and trunk (mapped alike by both maps) match the unprefixed CMU import.
+    let cmu = import(
+        &asset_bvh("cmu/35_04_walk_30fps.bvh"),
+        None,
+        c,
+        &RetargetOptions::default(),
+        "cmu",
+    )
+    .unwrap();
+    assert_eq!(clip.frame_count(), cmu.frame_count());
+    for (a, b) in clip.poses().iter().zip(cmu.poses()) {
+        assert!(a.root_position.distance(b.root_position) < 1e-4);
+        for body in [Body::Pelvis, Body::ThighL, Body::ShinR, Body::FootL] {
+            let i = body.index();
+            assert!(
+                a.rotations[i].angle_between(b.rotations[i]) < 1e-3,
+                "{body:?}"
+            );
+        }
+    }
+    // A map written without the prefix (here the built-in one, given explicitly) applies to
+    // the prefixed file too; the CMU map does not fit it (no Neck1).
+    let humanik = recoil::motion::retarget::BUILTIN_MAPS[1];
+    let map = JointMap::from_toml(humanik.toml, humanik.name).unwrap();
+    assert!(import(&mixamo, Some(&map), c, &RetargetOptions::default(), "m").is_ok());
+    assert!(matches!(
+        import(
+            &mixamo,
+            Some(&JointMap::cmu()),
+            c,
+            &RetargetOptions::default(),
+            "m"
+        ),
+        Err(RetargetError::MissingSourceJoint { .. })
+    ));
+}
+
+#[test]
+fn a_rig_no_built_in_map_fits_is_refused_naming_the_closest_and_what_it_lacks() {
+    let c = &library().character;
+    let odd = renamed_walk(|n| n.replace("LeftUpLeg", "LThigh"));
+    let err = import(&odd, None, c, &RetargetOptions::default(), "odd").unwrap_err();
+    assert!(
+        matches!(&err, RetargetError::NoMapFits { closest: "cmu", missing } if missing == "LeftUpLeg"),
+        "{err}"
+    );
+}

@@ -100,6 +100,35 @@ pub struct Bvh {
     pub frame_time: f64,
     channel_count: usize,
     values: Vec<f32>,
+    /// What reading forgave (a `Frames:` header that miscounts the data, a torn last row):
+    /// empty for a clean file, and always empty when read strictly.
+    pub warnings: Vec<BvhWarning>,
+}
+
+/// Something a lenient read forgave, with where it is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BvhWarning {
+    pub file: String,
+    pub line: usize,
+    pub kind: BvhWarningKind,
+}
+
+/// What a lenient read forgave.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BvhWarningKind {
+    /// The data holds `found` complete frames where `Frames:` says `declared`: all complete
+    /// rows are read (Blender and assimp read such files too).
+    #[error("Frames: says {declared}, the data holds {found} complete frames: read {found}")]
+    FrameCount { declared: usize, found: usize },
+    /// The last row stops short (a file cut off while written): dropped.
+    #[error("the last frame holds {found} of {expected} values: dropped")]
+    TornLastRow { found: usize, expected: usize },
+}
+
+impl fmt::Display for BvhWarning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}: {}", self.file, self.line, self.kind)
+    }
 }
 
 /// What is wrong with a BVH file.
@@ -322,8 +351,13 @@ fn parse_value(t: &str) -> Result<f32, BvhErrorKind> {
 }
 
 impl Bvh {
-    /// Reads and parses a BVH file.
+    /// Reads and parses a BVH file leniently ([`Bvh::parse`]).
     pub fn from_file(path: &Path) -> Result<Bvh, BvhError> {
+        Bvh::from_file_with(path, false)
+    }
+
+    /// Reads and parses a BVH file; `strict` refuses what [`Bvh::parse`] forgives.
+    pub fn from_file_with(path: &Path, strict: bool) -> Result<Bvh, BvhError> {
         let file = path.display().to_string();
         let io = |e: std::io::Error| BvhError {
             file: file.clone(),
@@ -339,20 +373,34 @@ impl Bvh {
             });
         }
         let bytes = std::fs::read(path).map_err(io)?;
-        Bvh::parse(&bytes, &file)
+        Bvh::parse_with(&bytes, &file, strict)
     }
 
-    /// Parses BVH text; `file` names the source in errors.
+    /// Parses BVH text leniently; `file` names the source in errors and warnings. A `Frames:`
+    /// header that miscounts the data, or a last row cut short, is read anyway (every complete
+    /// row) with a [`BvhWarning`] in [`Bvh::warnings`]; everything else malformed is an error.
     ///
     /// ```
-    /// use recoil::motion::bvh::{Bvh, BvhErrorKind};
+    /// use recoil::motion::bvh::{Bvh, BvhErrorKind, BvhWarningKind};
     ///
     /// let text = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n}\nMOTION\nFrames: 2\nFrame Time: 0.5\n0 1 0\n";
-    /// let err = Bvh::parse(text.as_bytes(), "short.bvh").unwrap_err();
+    /// let bvh = Bvh::parse(text.as_bytes(), "short.bvh").unwrap();
+    /// assert_eq!(bvh.frame_count(), 1);
+    /// assert_eq!(bvh.warnings[0].kind, BvhWarningKind::FrameCount { declared: 2, found: 1 });
+    /// assert_eq!(
+    ///     bvh.warnings[0].to_string(),
+    ///     "short.bvh:8: Frames: says 2, the data holds 1 complete frames: read 1"
+    /// );
+    /// let err = Bvh::parse_with(text.as_bytes(), "short.bvh", true).unwrap_err();
     /// assert_eq!(err.kind, BvhErrorKind::FrameCountMismatch { declared: 2, found: 1 });
-    /// assert_eq!(err.to_string(), "short.bvh:8: Frames: says 2, the data holds 1 frames");
     /// ```
     pub fn parse(bytes: &[u8], file: &str) -> Result<Bvh, BvhError> {
+        Bvh::parse_with(bytes, file, false)
+    }
+
+    /// Parses BVH text; `strict` makes a miscounted `Frames:` header and a torn last row
+    /// errors instead of warnings.
+    pub fn parse_with(bytes: &[u8], file: &str, strict: bool) -> Result<Bvh, BvhError> {
         let err = |line, kind| BvhError {
             file: file.to_string(),
             line,
@@ -413,12 +461,14 @@ impl Bvh {
             Ok(v) if v.is_finite() && v > 0.0 && v <= MAX_FRAME_TIME_S => v,
             _ => return Err(p.err(line, BvhErrorKind::BadFrameTime(show(t)))),
         };
-        let values = parse_values(&mut p, channel_count, declared, frames_line)?;
+        let (values, warnings) =
+            parse_values(&mut p, channel_count, declared, frames_line, strict)?;
         Ok(Bvh {
             joints,
             frame_time,
             channel_count,
             values,
+            warnings,
         })
     }
 
@@ -454,6 +504,23 @@ impl Bvh {
         self.joints
             .iter()
             .position(|j| !j.end_site && j.name == name)
+    }
+
+    /// The joint `name` stands for: the joint of that name, else the one joint named
+    /// `PREFIX:name` (a namespace prefix, as Mixamo's `mixamorig:`).
+    pub fn find_unprefixed(&self, name: &str) -> Option<usize> {
+        self.find(name).or_else(|| {
+            let mut hits = self.joints.iter().enumerate().filter(|(_, j)| {
+                !j.end_site
+                    && j.name
+                        .rsplit_once(':')
+                        .is_some_and(|(_, tail)| tail == name)
+            });
+            match (hits.next(), hits.next()) {
+                (Some((i, _)), None) => Some(i),
+                _ => None,
+            }
+        })
     }
 
     /// Names of all non-End-Site joints.
@@ -529,6 +596,7 @@ impl Bvh {
             channel_count: self.channel_count,
             values: self.values[first * self.channel_count..(last + 1) * self.channel_count]
                 .to_vec(),
+            warnings: self.warnings.clone(),
         }
     }
 }
@@ -645,32 +713,36 @@ fn parse_hierarchy(p: &mut Parser<'_>) -> Result<Vec<BvhJoint>, BvhError> {
     Ok(joints)
 }
 
-/// The motion values: one frame per line, each line exactly `channels` values.
+/// The motion values: one frame per line, each line exactly `channels` values. Strictly, the
+/// rows must number `declared`; leniently, every complete row is read and a short last row
+/// dropped, each with a warning.
 fn parse_values(
     p: &mut Parser<'_>,
     channels: usize,
     declared: usize,
     frames_line: usize,
-) -> Result<Vec<f32>, BvhError> {
-    // A finished line must hold exactly one frame.
-    let check_line = |p: &Parser<'_>, line: usize, count: usize| match line {
-        0 => Ok(()),
-        _ if count == channels => Ok(()),
-        _ => Err(p.err(
+    strict: bool,
+) -> Result<(Vec<f32>, Vec<BvhWarning>), BvhError> {
+    let wrong = |p: &Parser<'_>, line: usize, count: usize| {
+        p.err(
             line,
             BvhErrorKind::WrongValueCount {
                 found: count,
                 expected: channels,
             },
-        )),
+        )
     };
+    let mut warnings = Vec::new();
     let mut values = Vec::new();
     let mut line_start = 0usize;
     let mut current_line = 0usize;
     while let Some((t, line)) = p.lexer.next() {
         if line != current_line {
-            check_line(p, current_line, values.len() - line_start)?;
-            if values.len() / channels >= declared {
+            // A finished line must hold exactly one frame.
+            if current_line != 0 && values.len() - line_start != channels {
+                return Err(wrong(p, current_line, values.len() - line_start));
+            }
+            if strict && values.len() / channels >= declared {
                 return Err(p.err(line, BvhErrorKind::TooManyFrames { declared }));
             }
             current_line = line;
@@ -678,15 +750,36 @@ fn parse_values(
         }
         values.push(parse_value(t).map_err(|kind| p.err(line, kind))?);
     }
-    check_line(p, current_line, values.len() - line_start)?;
+    let last = values.len() - line_start;
+    if current_line != 0 && last != channels {
+        if strict || last > channels || values.len() == last {
+            return Err(wrong(p, current_line, last));
+        }
+        values.truncate(line_start);
+        warnings.push(BvhWarning {
+            file: p.file.to_string(),
+            line: current_line,
+            kind: BvhWarningKind::TornLastRow {
+                found: last,
+                expected: channels,
+            },
+        });
+    }
     let found = values.len() / channels;
     if found != declared {
-        return Err(p.err(
-            frames_line,
-            BvhErrorKind::FrameCountMismatch { declared, found },
-        ));
+        if strict || found == 0 {
+            return Err(p.err(
+                frames_line,
+                BvhErrorKind::FrameCountMismatch { declared, found },
+            ));
+        }
+        warnings.push(BvhWarning {
+            file: p.file.to_string(),
+            line: frames_line,
+            kind: BvhWarningKind::FrameCount { declared, found },
+        });
     }
-    Ok(values)
+    Ok((values, warnings))
 }
 
 /// Why [`Bvh::new`] refused its parts.
@@ -754,6 +847,7 @@ impl Bvh {
             frame_time,
             channel_count,
             values,
+            warnings: Vec::new(),
         })
     }
 

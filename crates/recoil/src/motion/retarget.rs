@@ -35,6 +35,78 @@ pub const DEFAULT_SUBJECT_HEIGHT_M: f32 = 1.75;
 /// The default joint map for CMU / cgspeed BVH naming.
 pub const CMU_MAP_TOML: &str = include_str!("../../../../assets/maps/cmu.toml");
 
+/// A joint map shipped in the binary, tried in order when a file comes without one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BuiltinMap {
+    /// The name `recoil import --list-maps` shows.
+    pub name: &'static str,
+    /// The rigs it fits.
+    pub covers: &'static str,
+    /// Its TOML text.
+    pub toml: &'static str,
+}
+
+/// The built-in maps, in the order detection tries them.
+pub const BUILTIN_MAPS: [BuiltinMap; 3] = [
+    BuiltinMap {
+        name: "cmu",
+        covers: "CMU Graphics Lab (cgspeed BVH conversion)",
+        toml: CMU_MAP_TOML,
+    },
+    BuiltinMap {
+        name: "humanik",
+        covers: "MotionBuilder / HumanIK; Mixamo (any `prefix:` namespace)",
+        toml: include_str!("../../../../assets/maps/humanik.toml"),
+    },
+    BuiltinMap {
+        name: "deepmimic",
+        covers: "DeepMimic humanoid",
+        toml: include_str!("../../../../assets/maps/deepmimic.toml"),
+    },
+];
+
+/// How a file without a map of its own is read.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MapChoice {
+    /// It is on the character's own skeleton (a file recoil exported).
+    CharacterSkeleton,
+    /// The built-in map `name` names every joint it needs.
+    Builtin { name: &'static str, map: JointMap },
+}
+
+/// The built-in map that fits `bvh` (every joint it names is there, prefixes looked past),
+/// or the error naming the closest one and the joints `bvh` lacks for it.
+pub fn detect_map(bvh: &Bvh) -> Result<MapChoice, RetargetError> {
+    if is_character_skeleton(bvh) {
+        return Ok(MapChoice::CharacterSkeleton);
+    }
+    let mut closest: Option<(&'static str, Vec<String>, usize)> = None;
+    for builtin in BUILTIN_MAPS {
+        let map = JointMap::from_toml(builtin.toml, builtin.name)?;
+        let missing: Vec<String> = map
+            .joints
+            .values()
+            .filter(|source| bvh.find_unprefixed(source).is_none())
+            .cloned()
+            .collect();
+        if missing.is_empty() {
+            return Ok(MapChoice::Builtin {
+                name: builtin.name,
+                map,
+            });
+        }
+        let found = map.joints.len() - missing.len();
+        if closest.as_ref().is_none_or(|c| found > c.2) {
+            closest = Some((builtin.name, missing, found));
+        }
+    }
+    let (name, missing, _) = closest.unwrap_or(("cmu", Vec::new(), 0));
+    Err(RetargetError::NoMapFits {
+        closest: name,
+        missing: missing.join(", "),
+    })
+}
+
 /// Why a retarget failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RetargetError {
@@ -56,6 +128,13 @@ pub enum RetargetError {
     },
     #[error("the joint map must map '{0}'")]
     Unmapped(&'static str),
+    #[error(
+        "no built-in joint map fits (the closest, '{closest}', needs joints this file lacks: {missing}); give one with --map"
+    )]
+    NoMapFits {
+        closest: &'static str,
+        missing: String,
+    },
     #[error("cannot infer the skeleton's axes: {0}")]
     Axes(String),
     #[error("scale {0} is not a finite positive number of metres per source unit")]
@@ -141,13 +220,13 @@ impl Rig {
         let mut source = [None; BODY_COUNT];
         for b in Body::ALL {
             if let Some(name) = map.source_of(b) {
-                let j = bvh
-                    .find(name)
-                    .ok_or_else(|| RetargetError::MissingSourceJoint {
-                        joint: b.joint_name().to_string(),
-                        source_joint: name.to_string(),
-                        available: bvh.joint_names().join(", "),
-                    })?;
+                let j =
+                    bvh.find_unprefixed(name)
+                        .ok_or_else(|| RetargetError::MissingSourceJoint {
+                            joint: b.joint_name().to_string(),
+                            source_joint: name.to_string(),
+                            available: bvh.joint_names().join(", "),
+                        })?;
                 source[b.index()] = Some(j);
             }
         }
@@ -453,8 +532,9 @@ pub fn decode_character_skeleton(bvh: &Bvh, name: &str) -> Result<Clip, Retarget
     Ok(Clip::new(name, bvh.fps(), poses)?)
 }
 
-/// Imports a BVH onto `character`: a file on the character's own skeleton (and no map given)
-/// decodes directly; anything else retargets through `map` (the CMU map when `None`).
+/// Imports a BVH onto `character`: through `map` when given; else a file on the character's
+/// own skeleton decodes directly and anything else retargets through the built-in map that
+/// fits it ([`detect_map`]).
 pub fn import(
     bvh: &Bvh,
     map: Option<&JointMap>,
@@ -463,8 +543,10 @@ pub fn import(
     name: &str,
 ) -> Result<Clip, RetargetError> {
     match map {
-        None if is_character_skeleton(bvh) => decode_character_skeleton(bvh, name),
-        None => retarget(bvh, &JointMap::cmu(), character, options, name),
         Some(m) => retarget(bvh, m, character, options, name),
+        None => match detect_map(bvh)? {
+            MapChoice::CharacterSkeleton => decode_character_skeleton(bvh, name),
+            MapChoice::Builtin { map, .. } => retarget(bvh, &map, character, options, name),
+        },
     }
 }
