@@ -768,10 +768,7 @@ fn import_file(character: &Character, file: &Path, args: &ImportArgs) -> Result<
         }
         None => match detect_map(&bvh).with_context(|| file.display().to_string())? {
             MapChoice::CharacterSkeleton => (None, "character".to_string()),
-            MapChoice::Builtin { name, map } => {
-                eprintln!("recoil: no --map given: the built-in '{name}' map fits");
-                (Some(map), name.to_string())
-            }
+            MapChoice::Builtin { name, map } => (Some(map), name.to_string()),
         },
     };
     let name = file
@@ -783,6 +780,9 @@ fn import_file(character: &Character, file: &Path, args: &ImportArgs) -> Result<
     };
     let clip = import(&bvh, map.as_ref(), character, &options, &name)
         .with_context(|| file.display().to_string())?;
+    if args.map.is_none() && used != "character" {
+        eprintln!("recoil: no --map given: the built-in '{used}' map fits");
+    }
     Ok(Imported {
         clip,
         warnings,

@@ -292,9 +292,11 @@ fn every_class_of_malformed_bvh_is_one_clean_error_line() {
     for (name, bytes, mentions) in cases {
         let path = dir.join(format!("{name}.bvh"));
         std::fs::write(&path, &bytes).unwrap();
+        // Strictly: a lenient read forgives the miscounted headers (tested below).
         let out = recoil(&[
             "import",
             path.to_str().unwrap(),
+            "--strict",
             "--out",
             dir.join("out.bvh").to_str().unwrap(),
         ]);
@@ -305,6 +307,46 @@ fn every_class_of_malformed_bvh_is_one_clean_error_line() {
             "names the file: {err}"
         );
     }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_miscounted_frames_header_imports_with_one_warning_line() {
+    let dir = scratch("lenient");
+    let walk = std::fs::read_to_string(assets().join("cmu/35_04_walk_30fps.bvh")).unwrap();
+    let frames: usize = walk
+        .lines()
+        .find_map(|l| l.strip_prefix("Frames:"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let path = dir.join("off_by_one.bvh");
+    let text = walk.replacen(
+        &format!("Frames: {frames}"),
+        &format!("Frames: {}", frames - 1),
+        1,
+    );
+    std::fs::write(&path, text).unwrap();
+    let out_bvh = dir.join("o.bvh");
+    let out = recoil(&[
+        "import",
+        path.to_str().unwrap(),
+        "--out",
+        out_bvh.to_str().unwrap(),
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    let v = json_of(&out);
+    assert_eq!(v["clip"]["frames"], frames);
+    assert_eq!(v["map"], "cmu");
+    assert_eq!(v["warnings"].as_array().unwrap().len(), 1);
+    let warnings: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("recoil: warning: "))
+        .collect();
+    assert_eq!(warnings.len(), 1, "{err}");
+    assert!(warnings[0].contains("Frames: says"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
