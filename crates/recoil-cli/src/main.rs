@@ -746,6 +746,8 @@ struct Imported {
     /// The map used: the file given, a built-in's name, or `character` (recoil's own
     /// skeleton).
     map: String,
+    /// How faithfully the retarget followed the source (none for recoil's own skeleton).
+    check: Option<recoil::motion::retarget::RetargetCheck>,
 }
 
 /// `file` retargeted onto `character` (without `--map`: through the built-in map that fits
@@ -783,10 +785,17 @@ fn import_file(character: &Character, file: &Path, args: &ImportArgs) -> Result<
     if args.map.is_none() && used != "character" {
         eprintln!("recoil: no --map given: the built-in '{used}' map fits");
     }
+    let check = match &map {
+        Some(m) => Some(recoil::motion::retarget::check_retarget(
+            &bvh, m, character, &options, &clip,
+        )?),
+        None => None,
+    };
     Ok(Imported {
         clip,
         warnings,
         map: used,
+        check,
     })
 }
 
@@ -813,6 +822,7 @@ fn cmd_import(
         clip,
         warnings,
         map,
+        check,
     } = import_file(character, file, args)?;
     write_file(out, write_clip(&clip, character).as_bytes())?;
     let value = json!({
@@ -821,15 +831,32 @@ fn cmd_import(
         "map": map,
         "clip": clip_json(&clip),
         "warnings": warnings,
+        "check": check,
     });
     report(json, value, || {
-        format!(
+        let mut line = format!(
             "wrote {} ({} frames at {} fps, {:.2} s)",
             out.display(),
             clip.frame_count(),
             clip.fps(),
             clip.duration()
-        )
+        );
+        if let Some(c) = &check
+            && let Some(worst) = c
+                .bones
+                .iter()
+                .max_by(|a, b| a.median_deg.total_cmp(&b.median_deg))
+        {
+            line += &format!(
+                "; self-check: worst bone {} (median {:.1}°, max {:.1}° off the source), root height correlation {}",
+                worst.bone,
+                worst.median_deg,
+                worst.max_deg,
+                c.root_height_correlation
+                    .map_or("- (still)".to_string(), |r| format!("{r:.2}"))
+            );
+        }
+        line
     })
 }
 

@@ -388,3 +388,37 @@ fn a_rig_no_built_in_map_fits_is_refused_naming_the_closest_and_what_it_lacks() 
         "{err}"
     );
 }
+
+#[test]
+fn the_self_check_reports_bone_directions_and_root_height_against_the_source() {
+    use recoil::motion::retarget::check_retarget;
+    let c = &library().character;
+    let options = RetargetOptions::default();
+    let map = JointMap::cmu();
+    for path in [
+        "cmu/35_04_walk_30fps.bvh",
+        "cmu/90_16_fall_on_face_30fps.bvh",
+    ] {
+        let bvh = asset_bvh(path);
+        let clip = retarget(&bvh, &map, c, &options, path).unwrap();
+        let check = check_retarget(&bvh, &map, c, &options, &clip).unwrap();
+        assert_eq!(check.bones.len(), 9, "{path}: {check:?}");
+        for b in &check.bones {
+            let limb = !matches!(b.bone, "pelvis" | "stomach" | "chest");
+            let bound = if limb { 5.0 } else { 20.0 };
+            assert!(b.median_deg < bound, "{path}: {b:?}");
+        }
+        let r = check
+            .root_height_correlation
+            .expect("the root moves up and down");
+        assert!(r > 0.9, "{path}: {r}");
+    }
+    // A result that does not follow its source shows: the walk checked against the fall's
+    // first 2.5 s is far off on most bones.
+    let walk = asset_bvh("cmu/35_04_walk_30fps.bvh");
+    let clip = retarget(&walk, &map, c, &options, "walk").unwrap();
+    let other = asset_bvh("cmu/90_16_fall_on_face_30fps.bvh").frames(0, clip.frame_count() - 1);
+    let check = check_retarget(&other, &map, c, &options, &clip).unwrap();
+    let off = check.bones.iter().filter(|b| b.max_deg > 30.0).count();
+    assert!(off >= 5, "{check:?}");
+}

@@ -550,3 +550,102 @@ pub fn import(
         },
     }
 }
+
+/// How faithfully a retarget followed its source: the import's self-check, so a bad retarget
+/// shows without looking at it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RetargetCheck {
+    /// Per bone whose child is mapped too (trunk, upper arms, thighs, shins): the angle between
+    /// the source's bone (its joint to the child's, in character axes) and the character's.
+    pub bones: Vec<BoneCheck>,
+    /// Pearson correlation of the root's height over the clip, source against result; `None`
+    /// when either barely moves (a standing clip).
+    pub root_height_correlation: Option<f32>,
+}
+
+/// One bone of a [`RetargetCheck`], degrees.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct BoneCheck {
+    pub bone: &'static str,
+    pub median_deg: f32,
+    pub max_deg: f32,
+}
+
+/// A root that moves less than this up and down (standard deviation) has no height curve to
+/// correlate, source units after scaling (m).
+const STILL_ROOT_M: f32 = 0.005;
+
+/// Compares `clip` (what [`retarget`] made of `bvh` through `map`) with its source, frame by
+/// frame.
+pub fn check_retarget(
+    bvh: &Bvh,
+    map: &JointMap,
+    character: &Character,
+    options: &RetargetOptions,
+    clip: &Clip,
+) -> Result<RetargetCheck, RetargetError> {
+    let rig = Rig::new(bvh, map, options.scale)?;
+    let f = rig.to_character;
+    let frames = bvh.frame_count().min(clip.frame_count());
+    let mut angles: Vec<(Body, Vec<f32>)> = Body::ALL
+        .iter()
+        .filter_map(|&b| {
+            let child = b.main_child()?;
+            (rig.source[b.index()].is_some() && rig.source[child.index()].is_some())
+                .then(|| (b, Vec::with_capacity(frames)))
+        })
+        .collect();
+    let (mut src_h, mut out_h) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
+    let root = rig.source[0].unwrap_or(0);
+    for frame in 0..frames {
+        let (_, pos) = bvh.world_transforms(frame);
+        let fk = crate::motion::forward_kinematics(character, &clip.poses()[frame]);
+        for (b, list) in &mut angles {
+            let child = b.main_child().expect("filtered on a mapped child");
+            let (j, k) = (
+                rig.source[b.index()].expect("mapped"),
+                rig.source[child.index()].expect("mapped"),
+            );
+            let source = f * (pos[k] - pos[j]);
+            let ours = fk[child.index()].position - fk[b.index()].position;
+            if let (Some(s), Some(o)) = (source.try_normalize(), ours.try_normalize()) {
+                list.push(s.dot(o).clamp(-1.0, 1.0).acos().to_degrees());
+            }
+        }
+        src_h.push((f * pos[root]).y * rig.scale);
+        out_h.push(clip.poses()[frame].root_position.y);
+    }
+    let bones = angles
+        .into_iter()
+        .map(|(b, mut v)| {
+            v.sort_by(f32::total_cmp);
+            BoneCheck {
+                bone: b.name(),
+                median_deg: v.get(v.len() / 2).copied().unwrap_or(0.0),
+                max_deg: v.last().copied().unwrap_or(0.0),
+            }
+        })
+        .collect();
+    Ok(RetargetCheck {
+        bones,
+        root_height_correlation: correlation(&src_h, &out_h),
+    })
+}
+
+/// Pearson correlation of two equally long series; `None` when either is nearly constant.
+fn correlation(a: &[f32], b: &[f32]) -> Option<f32> {
+    let n = a.len().min(b.len()) as f32;
+    if n < 2.0 {
+        return None;
+    }
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / n;
+    let (ma, mb) = (mean(a), mean(b));
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    let still = STILL_ROOT_M * STILL_ROOT_M * n;
+    (saa > still && sbb > still).then(|| sab / (saa * sbb).sqrt())
+}
