@@ -536,26 +536,26 @@ impl Actor {
         };
         let mut pose = pose;
         let c = &reactor.library.character;
-        self.finish_output(reactor, &mut pose, dt, true);
+        self.finish_output(reactor, &mut pose, dt, Some(reactor.config.max_turn_rate));
         self.mode = Mode::Kinematic { play, transition };
         self.set_pose(c, pose);
         self.ragdoll.set_kinematic_targets(state, &self.transforms);
     }
 
-    /// The output's last touches: the turn limit (`kinematic`: not while the output shows
-    /// the simulation, so a hit is never slowed; legs exempt, the foot lock moves them), the
-    /// foot lock, and no shape under the floor (the simulation's contacts let shapes sink a
+    /// The output's last touches: the turn limit (`limit`, rad/s: none in the first instants
+    /// of a hit, so a hit is never slowed; legs exempt, the foot lock moves them), the foot
+    /// lock, and no shape under the floor (the simulation's contacts let shapes sink a
     /// few centimetres in a hard landing; the output does not show it).
-    fn finish_output(&mut self, reactor: &Reactor, pose: &mut Pose, dt: f32, kinematic: bool) {
+    fn finish_output(&mut self, reactor: &Reactor, pose: &mut Pose, dt: f32, limit: Option<f32>) {
         let c = &reactor.library.character;
         let config = &reactor.config;
-        if kinematic {
+        if let Some(rate) = limit {
             let legs = |b: Body| {
                 crate::motion::ik::LEGS
                     .iter()
                     .any(|l| [l.thigh, l.shin, l.foot].contains(&b))
             };
-            pose.limit_turn(&self.pose, config.max_turn_rate * dt, legs);
+            pose.limit_turn(&self.pose, rate * dt, legs);
         }
         if let Some(lock) = &config.foot_lock {
             self.feet.apply(c, pose, dt, lock);
@@ -624,12 +624,12 @@ impl Actor {
             }
             _ => simulated,
         };
-        self.finish_output(
-            reactor,
-            &mut pose,
-            dt,
-            plan.is_some_and(|p| p.place.is_some()),
-        );
+        let limit = if plan.is_some_and(|p| p.place.is_some()) {
+            Some(reactor.config.max_turn_rate)
+        } else {
+            (since > reactor.config.free_hit_s).then_some(reactor.config.max_simulated_turn_rate)
+        };
+        self.finish_output(reactor, &mut pose, dt, limit);
         // The bodies reported are the output's (during the blend, not the simulation's).
         self.set_pose(c, pose);
         if plan.is_some() {

@@ -59,6 +59,13 @@ pub struct ReactorConfig {
     /// while it shows the simulation), rad/s: a crossfade between a flailing simulation and a
     /// clip would otherwise pop ([`Pose::limit_turn`]).
     pub max_turn_rate: f32,
+    /// Fastest any joint of the output turns while it shows the simulation, from
+    /// [`ReactorConfig::free_hit_s`] after a contact on, rad/s: a light forearm on soft servos
+    /// whips round faster than a frame can show.
+    pub max_simulated_turn_rate: f32,
+    /// The simulation's output is not turn-limited this long after a contact, s (the hit itself
+    /// turns bodies fast).
+    pub free_hit_s: f32,
     /// Also run the exhaustive search at each decision (for the regret; slow).
     pub with_exhaustive: bool,
     /// A clip that ends with the pelvis lower than this is lying down: a get-up follows, m.
@@ -98,6 +105,10 @@ pub struct ReactorConfig {
 pub const DEFAULT_OUTPUT_FLOOR_TOLERANCE: f32 = 0.005;
 /// Default [`ReactorConfig::max_turn_rate`], rad/s: 18° per frame at 30 fps.
 pub const DEFAULT_MAX_TURN_RATE: f32 = 540.0 * std::f32::consts::PI / 180.0;
+/// Default [`ReactorConfig::max_simulated_turn_rate`], rad/s: 24° per frame at 30 fps.
+pub const DEFAULT_MAX_SIMULATED_TURN_RATE: f32 = 720.0 * std::f32::consts::PI / 180.0;
+/// Default [`ReactorConfig::free_hit_s`], s.
+pub const DEFAULT_FREE_HIT_S: f32 = 0.1;
 /// Default [`ReactorConfig::join_lead_s`], s.
 pub const DEFAULT_JOIN_LEAD_S: f32 = 0.1;
 /// Default [`ReactorConfig::min_tail_s`], s.
@@ -157,6 +168,8 @@ impl Default for ReactorConfig {
             foot_lock: Some(FootLockConfig::default()),
             floor_tolerance: Some(DEFAULT_OUTPUT_FLOOR_TOLERANCE),
             max_turn_rate: DEFAULT_MAX_TURN_RATE,
+            max_simulated_turn_rate: DEFAULT_MAX_SIMULATED_TURN_RATE,
+            free_hit_s: DEFAULT_FREE_HIT_S,
             with_exhaustive: false,
             lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,
             getup_join_s: DEFAULT_GETUP_JOIN_S,
