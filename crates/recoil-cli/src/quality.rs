@@ -185,12 +185,7 @@ fn row_line(q: &ResponseQuality) -> String {
 fn draw(library: &Library, response: &Response, q: &ResponseQuality, file: &Path) -> Result<()> {
     let fps = response.motion.fps();
     let b = response.before.len();
-    let poses: Vec<recoil::Pose> = response
-        .before
-        .iter()
-        .chain(response.motion.poses())
-        .copied()
-        .collect();
+    let poses = response.poses();
     let first = b.saturating_sub(STRIP_LEAD_FRAMES);
     let last = (b + (STRIP_SPAN_S * fps) as usize).min(poses.len() - 1);
     let panels: Vec<Panel> = (0..WORST_PANELS)

@@ -136,13 +136,7 @@ pub fn cmd_respond(
     let response = responder.respond(scenario)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let fps = response.motion.fps();
-    // On a miss there is no "after": the base motion simply went on.
-    let after = match response.impact {
-        Some(_) => response.motion.poses(),
-        None => &[],
-    };
-    let all: Vec<recoil::Pose> = response.before.iter().chain(after).copied().collect();
-    let whole = Clip::new("response", fps, all)?;
+    let whole = Clip::new("response", fps, response.poses())?;
     write_file(
         &out.join("response.bvh"),
         write_clip(&whole, &library.character).as_bytes(),

@@ -683,7 +683,11 @@ impl Character {
 
     /// Lowest point of all shapes (world y, metres) in `pose`.
     pub fn lowest_point(&self, pose: &crate::motion::Pose) -> f32 {
-        let transforms = crate::motion::forward_kinematics(self, pose);
+        self.lowest_point_of(&crate::motion::forward_kinematics(self, pose))
+    }
+
+    /// Lowest point of all shapes (world y, metres) with the bodies at `transforms`.
+    pub fn lowest_point_of(&self, transforms: &[crate::motion::BodyTransform; BODY_COUNT]) -> f32 {
         transforms
             .iter()
             .zip(&self.shapes)

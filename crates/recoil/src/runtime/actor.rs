@@ -534,11 +534,8 @@ impl Actor {
                 eased(&from, &play.pose(reactor), t.done / t.length)
             }
         };
-        let mut pose = pose;
-        let c = &reactor.library.character;
-        self.finish_output(reactor, &mut pose, dt, Some(reactor.config.max_turn_rate));
         self.mode = Mode::Kinematic { play, transition };
-        self.set_pose(c, pose);
+        self.set_output(reactor, pose, dt, Some(reactor.config.max_turn_rate));
         self.ragdoll.set_kinematic_targets(state, &self.transforms);
     }
 
@@ -546,7 +543,7 @@ impl Actor {
     /// of a hit, so a hit is never slowed; legs exempt, the foot lock moves them), the foot
     /// lock, and no shape under the floor (the simulation's contacts let shapes sink a
     /// few centimetres in a hard landing; the output does not show it).
-    fn finish_output(&mut self, reactor: &Reactor, pose: &mut Pose, dt: f32, limit: Option<f32>) {
+    fn set_output(&mut self, reactor: &Reactor, mut pose: Pose, dt: f32, limit: Option<f32>) {
         let c = &reactor.library.character;
         let config = &reactor.config;
         if let Some(rate) = limit {
@@ -558,12 +555,17 @@ impl Actor {
             pose.limit_turn(&self.pose, rate * dt, legs);
         }
         if let Some(lock) = &config.foot_lock {
-            self.feet.apply(c, pose, dt, lock);
+            self.feet.apply(c, &mut pose, dt, lock);
         }
+        self.set_pose(c, pose);
         if let Some(tolerance) = config.floor_tolerance {
-            let low = c.lowest_point(pose);
+            let low = c.lowest_point_of(&self.transforms);
             if low < -tolerance {
-                pose.root_position.y += -tolerance - low;
+                let lift = Vec3::Y * (-tolerance - low);
+                self.pose.root_position += lift;
+                for t in &mut self.transforms {
+                    t.position += lift;
+                }
             }
         }
     }
@@ -605,7 +607,7 @@ impl Actor {
         let c = &reactor.library.character;
         let simulated = pose_from_transforms(&self.ragdoll.transforms(state));
         let since = (now - contact) as f32;
-        let mut pose = match plan {
+        let pose = match plan {
             Some(Plan {
                 entry,
                 fs,
@@ -629,9 +631,8 @@ impl Actor {
         } else {
             (since > reactor.config.free_hit_s).then_some(reactor.config.max_simulated_turn_rate)
         };
-        self.finish_output(reactor, &mut pose, dt, limit);
         // The bodies reported are the output's (during the blend, not the simulation's).
-        self.set_pose(c, pose);
+        self.set_output(reactor, pose, dt, limit);
         if plan.is_some() {
             return false;
         }

@@ -165,15 +165,6 @@ fn penetration(
     }
 }
 
-/// Lowest shape point of one frame, m.
-fn lowest_point(character: &Character, frames: &[BodyTransform; BODY_COUNT]) -> f32 {
-    frames
-        .iter()
-        .zip(&character.shapes)
-        .map(|(t, s)| s.lowest_point(t.position, t.rotation))
-        .fold(f32::INFINITY, f32::min)
-}
-
 /// Largest turn of any body's long axis (joint to tip) between frames `f - 1` and `f`.
 fn frame_turn(
     character: &Character,
@@ -208,7 +199,7 @@ pub fn measure_motion(
         ..MotionMeasures::default()
     };
     for (f, frame) in frames.iter().enumerate().skip(from) {
-        let low = lowest_point(character, frame);
+        let low = character.lowest_point_of(frame);
         if low < m.lowest_m {
             m.lowest_m = low;
             m.lowest_frame = f;
@@ -440,12 +431,7 @@ pub fn judge(
     if q.missed {
         return q;
     }
-    let poses: Vec<Pose> = response
-        .before
-        .iter()
-        .chain(response.motion.poses())
-        .copied()
-        .collect();
+    let poses = response.poses();
     let frames = body_frames(character, &poses);
     let n = frames.len();
     let at = |s: f32| (b + (s * fps).round() as usize).min(n - 1);
@@ -858,7 +844,7 @@ pub fn library_quality(library: &Library) -> Vec<ClipQuality> {
             let frames = body_frames(c, clip.poses());
             let motion = measure_motion(c, &frames, 0, 0);
             let seconds = clip.duration().max(clip.frame_time());
-            let mut lows: Vec<f64> = frames.iter().map(|f| lowest_point(c, f) as f64).collect();
+            let mut lows: Vec<f64> = frames.iter().map(|f| c.lowest_point_of(f) as f64).collect();
             lows.sort_by(f64::total_cmp);
             let k = ((0.1 * clip.fps()).round() as usize).clamp(1, frames.len().max(2) - 1);
             let n = frames.len();

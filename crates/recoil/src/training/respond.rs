@@ -89,6 +89,18 @@ pub struct Response {
     pub timings: Timings,
 }
 
+impl Response {
+    /// The whole output motion, frame by frame: `before` then `motion` (on a miss `before`
+    /// alone: the base motion simply went on).
+    pub fn poses(&self) -> Vec<Pose> {
+        let after = match self.impact {
+            Some(_) => self.motion.poses(),
+            None => &[],
+        };
+        self.before.iter().chain(after).copied().collect()
+    }
+}
+
 /// What the offline labeller records for one scenario that hit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Labelled {
