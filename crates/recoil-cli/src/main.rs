@@ -3,8 +3,10 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use recoil::Clip;
 use recoil::library::{BaseKind, Library};
 use recoil::motion::bvh::write_clip;
+use recoil::motion::gltf::clips_gltf;
 use recoil::physics::simulate::{DEFAULT_SECONDS_AFTER_CONTACT, Scenario};
 use recoil::physics::{Ball, Impact, Opponent};
 use recoil::render::{FilmstripOptions, filmstrip_png};
@@ -77,8 +79,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Write a library clip as BVH on the character skeleton (or, for an OUT ending in .json,
-    /// as JSON: per frame the pose and every body's world transform).
+    /// Write a library clip as BVH on the character skeleton; for an OUT ending in .glb or
+    /// .gltf (with OUT.bin beside it) as glTF 2.0: the skinned character and the clip as its
+    /// animation; for .json, per frame the pose and every body's world transform.
     Export {
         /// Entry, base motion or opponent motion name.
         #[arg(long)]
@@ -86,7 +89,7 @@ enum Command {
         /// The left↔right mirror image.
         #[arg(long)]
         mirror: bool,
-        #[arg(long, value_name = "OUT.bvh|OUT.json")]
+        #[arg(long, value_name = "OUT.bvh|OUT.glb|OUT.gltf|OUT.json")]
         out: PathBuf,
         /// Machine-readable output.
         #[arg(long)]
@@ -542,15 +545,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             let clip = library.clip(&clip, mirror)?;
-            let is_json = out
-                .extension()
-                .is_some_and(|e| e.eq_ignore_ascii_case("json"));
-            let text = if is_json {
-                serde_json::to_string(&recoil::motion::json::clip_json(&clip, &library.character))?
-            } else {
-                write_clip(&clip, &library.character)
-            };
-            write_file(&out, text.as_bytes())?;
+            write_motion(&out, &clip, &library.character)?;
             report(
                 json,
                 json!({"output": out.display().to_string(), "mirrored": mirror, "clip": clip_json(&clip)}),
@@ -721,6 +716,33 @@ fn report(json: bool, value: Value, human: impl FnOnce() -> String) -> Result<()
     match writeln!(std::io::stdout().lock(), "{text}") {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
         _ => Ok(()),
+    }
+}
+
+/// Writes `clip` on `character` in the format `out`'s extension names: `.glb`, `.gltf` (its
+/// buffer in the `.bin` beside it), `.json` (poses and body transforms), otherwise BVH.
+fn write_motion(out: &Path, clip: &Clip, character: &recoil::Character) -> Result<()> {
+    let extension = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match extension.as_deref() {
+        Some("glb") => write_file(out, &clips_gltf(character, &[clip])?.to_glb()?),
+        Some("gltf") => {
+            let gltf = clips_gltf(character, &[clip])?;
+            let bin = out.with_extension("bin");
+            let uri = bin
+                .file_name()
+                .and_then(|n| n.to_str())
+                .context("the .gltf file needs a UTF-8 name")?;
+            write_file(&bin, &gltf.bin)?;
+            write_file(out, gltf.to_gltf(uri)?.as_bytes())
+        }
+        Some("json") => write_file(
+            out,
+            serde_json::to_string(&recoil::motion::json::clip_json(clip, character))?.as_bytes(),
+        ),
+        _ => write_file(out, write_clip(clip, character).as_bytes()),
     }
 }
 

@@ -1,11 +1,10 @@
 //! The scenario commands: `simulate`, `stress`, `respond` / `demo` and `bench` — each plays
 //! scenarios on the runtime through `recoil::training::respond` and reports.
 
-use crate::{Choice, merge, report, write_file};
+use crate::{Choice, merge, report, write_file, write_motion};
 use anyhow::{Context, Result};
 use recoil::Library;
 use recoil::motion::Clip;
-use recoil::motion::bvh::write_clip;
 use recoil::physics::Impact;
 use recoil::physics::simulate::{DEFAULT_SECONDS_AFTER_CONTACT, Scenario};
 use recoil::render::{FilmstripOptions, clip_panels, encode_png, render_panels};
@@ -27,10 +26,7 @@ pub fn cmd_simulate(
     let sim = Responder::ragdoll_only(library.clone())?.simulate(scenario, seconds)?;
     let clip = sim.clip("simulation")?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    write_file(
-        &out.join("track.bvh"),
-        write_clip(&clip, &library.character).as_bytes(),
-    )?;
+    write_motion(&out.join("track.bvh"), &clip, &library.character)?;
     let striker = match impact {
         Impact::Ball(ball) => format!("{:.0} kg ball at {:.1} m/s", ball.mass, ball.speed),
         Impact::Opponent(_) => "the opponent's punch".to_string(),
@@ -137,10 +133,8 @@ pub fn cmd_respond(
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let fps = response.motion.fps();
     let whole = Clip::new("response", fps, response.poses())?;
-    write_file(
-        &out.join("response.bvh"),
-        write_clip(&whole, &library.character).as_bytes(),
-    )?;
+    write_motion(&out.join("response.bvh"), &whole, &library.character)?;
+    write_motion(&out.join("response.glb"), &whole, &library.character)?;
     let Some(reaction) = &response.reaction else {
         let value = json!({"impact": null, "entry": null});
         write_file(
@@ -239,7 +233,7 @@ pub fn cmd_respond(
     )?;
     report(json, value, || {
         format!(
-            "{title}\n  aligned at fs {:.1}, fm {:.1} (D {:.3}); exhaustive optimum {} (D {:.3}), regret {:+.1} %\n  timings: physics {:.1} ms, features {:.2} ms, classify {:.3} ms, align {:.2} ms, blend {:.2} ms, total {:.1} ms\n  wrote {}/response.bvh, filmstrip.png, report.json",
+            "{title}\n  aligned at fs {:.1}, fm {:.1} (D {:.3}); exhaustive optimum {} (D {:.3}), regret {:+.1} %\n  timings: physics {:.1} ms, features {:.2} ms, classify {:.3} ms, align {:.2} ms, blend {:.2} ms, total {:.1} ms\n  wrote {}/response.bvh, response.glb, filmstrip.png, report.json",
             reaction.fs,
             reaction.fm,
             reaction.error,

@@ -593,7 +593,12 @@ fn demo_writes_the_response_and_reports_the_documented_json() {
     for key in ["physics", "features", "classify", "align", "blend", "total"] {
         assert!(v["timings_ms"][key].as_f64().is_some(), "timings_ms.{key}");
     }
-    for file in ["response.bvh", "filmstrip.png", "report.json"] {
+    for file in [
+        "response.bvh",
+        "response.glb",
+        "filmstrip.png",
+        "report.json",
+    ] {
         assert!(dir.join(file).exists(), "{file}");
     }
     let report: Value =

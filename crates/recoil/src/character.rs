@@ -173,6 +173,18 @@ impl Body {
     }
 
     /// Bodies that end a chain and get a BVH End Site: head, forearms (hand tip), feet (toe).
+    /// Base colour for pictures and exports (linear RGB, 0–1): left side blue, right side red,
+    /// trunk grey-green, head sand.
+    pub fn colour(self) -> [f32; 3] {
+        use Body::*;
+        match self {
+            UpperArmL | ForearmL | ThighL | ShinL | FootL => [0.30, 0.48, 0.80],
+            UpperArmR | ForearmR | ThighR | ShinR | FootR => [0.82, 0.36, 0.30],
+            Head => [0.90, 0.75, 0.55],
+            _ => [0.50, 0.62, 0.52],
+        }
+    }
+
     pub fn is_end(self) -> bool {
         matches!(
             self,

@@ -3,6 +3,8 @@
 use crate::library::LibraryError;
 use crate::motion::ClipError;
 use crate::motion::bvh::BvhError;
+#[cfg(feature = "gltf")]
+use crate::motion::gltf::GltfError;
 use crate::motion::retarget::RetargetError;
 use crate::physics::impact::ScenarioError;
 #[cfg(feature = "pictures")]
@@ -29,6 +31,9 @@ pub enum Error {
     #[cfg(feature = "pictures")]
     #[error(transparent)]
     Render(#[from] RenderError),
+    #[cfg(feature = "gltf")]
+    #[error(transparent)]
+    Gltf(#[from] GltfError),
     #[error(transparent)]
     Runtime(#[from] RuntimeError),
     #[error(transparent)]

@@ -301,20 +301,6 @@ fn draw_grid(pixmap: &mut Pixmap, camera: &Camera, spacing: f32) {
     }
 }
 
-/// Base colour of a body: left side blue, right side red, trunk and head grey-green.
-fn body_colour(body: Body) -> [f32; 3] {
-    match body {
-        Body::UpperArmL | Body::ForearmL | Body::ThighL | Body::ShinL | Body::FootL => {
-            [0.30, 0.48, 0.80]
-        }
-        Body::UpperArmR | Body::ForearmR | Body::ThighR | Body::ShinR | Body::FootR => {
-            [0.82, 0.36, 0.30]
-        }
-        Body::Head => [0.90, 0.75, 0.55],
-        _ => [0.50, 0.62, 0.52],
-    }
-}
-
 fn shade(rgb: [f32; 3], k: f32) -> Color {
     let c = |v: f32| ((v * k).clamp(0.0, 1.0) * 255.0) as u8;
     Color::from_rgba8(c(rgb[0]), c(rgb[1]), c(rgb[2]), 255)
@@ -352,7 +338,7 @@ fn draw_scene(pixmap: &mut Pixmap, camera: &Camera, character: &Character, panel
                 shape,
                 t.position,
                 t.rotation,
-                body_colour(b),
+                Body::colour(b),
             )
         })
         .chain(panel.props.iter().map(|p| {

@@ -6,6 +6,8 @@ pub mod clean;
 pub mod clip;
 pub mod fk;
 pub mod footlock;
+#[cfg(feature = "gltf")]
+pub mod gltf;
 pub mod heading;
 pub mod ik;
 pub mod json;
