@@ -9,6 +9,7 @@ use recoil::motion::bvh::write_clip;
 use recoil::motion::gltf::clips_gltf;
 use recoil::physics::simulate::{DEFAULT_SECONDS_AFTER_CONTACT, Scenario};
 use recoil::physics::{Ball, Impact, Opponent};
+use recoil::render::gif::{GifOptions, render_gif};
 use recoil::render::{FilmstripOptions, filmstrip_png};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -95,7 +96,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Draw a filmstrip of a clip to PNG.
+    /// Draw a clip: a filmstrip (OUT.png) or an animated GIF (OUT.gif).
     Render {
         /// Library clip to draw.
         #[arg(long, conflicts_with = "bvh", required_unless_present = "bvh")]
@@ -109,10 +110,13 @@ enum Command {
         /// The left↔right mirror image.
         #[arg(long)]
         mirror: bool,
-        /// Number of evenly spaced frames.
+        /// Number of evenly spaced frames of a filmstrip.
         #[arg(long, default_value_t = 8)]
         frames: usize,
-        #[arg(long, value_name = "OUT.png")]
+        /// Frame rate of a GIF (default: the clip's).
+        #[arg(long)]
+        fps: Option<f32>,
+        #[arg(long, value_name = "OUT.png|OUT.gif")]
         out: PathBuf,
         /// Machine-readable output.
         #[arg(long)]
@@ -664,6 +668,7 @@ fn run(cli: Cli) -> Result<()> {
             map,
             mirror,
             frames,
+            fps,
             out,
             json,
         } => {
@@ -685,15 +690,33 @@ fn run(cli: Cli) -> Result<()> {
                 (None, None) => bail!("give --clip NAME or --bvh FILE"),
             };
             clip.name = format!("{}{}", clip.name, if mirror { " (mirrored)" } else { "" });
-            let options = FilmstripOptions {
-                title: Some(clip.name.clone()),
-                ..FilmstripOptions::default()
+            let is_gif = out
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("gif"));
+            let (bytes, frames) = if is_gif {
+                let fps = fps.unwrap_or(clip.fps());
+                let panels = recoil::render::gif::clip_frames(&clip, fps)?;
+                let mut options = GifOptions::default();
+                options.frame.title = Some(clip.name.clone());
+                let count = panels.len();
+                (
+                    render_gif(&library.character, &panels, fps, &options)?,
+                    count,
+                )
+            } else {
+                let options = FilmstripOptions {
+                    title: Some(clip.name.clone()),
+                    ..FilmstripOptions::default()
+                };
+                (
+                    filmstrip_png(&library.character, &clip, frames, &options)?,
+                    frames,
+                )
             };
-            let png = filmstrip_png(&library.character, &clip, frames, &options)?;
-            write_file(&out, &png)?;
+            write_file(&out, &bytes)?;
             report(
                 json,
-                json!({"output": out.display().to_string(), "panels": frames, "clip": clip_json(&clip)}),
+                json!({"output": out.display().to_string(), "frames": frames, "panels": frames, "bytes": bytes.len(), "clip": clip_json(&clip)}),
                 || format!("wrote {} ({frames} frames of {})", out.display(), clip.name),
             )
         }

@@ -7,6 +7,7 @@ use recoil::Library;
 use recoil::motion::Clip;
 use recoil::physics::Impact;
 use recoil::physics::simulate::{DEFAULT_SECONDS_AFTER_CONTACT, Scenario};
+use recoil::render::gif::{GifOptions, render_gif};
 use recoil::render::{FilmstripOptions, clip_panels, encode_png, render_panels};
 use recoil::training::respond::{Responder, stress};
 use serde_json::{Value, json};
@@ -199,6 +200,28 @@ pub fn cmd_respond(
         &out.join("filmstrip.png"),
         &encode_png(&render_panels(&library.character, &panels, &options)?)?,
     )?;
+    // The GIF: every frame, labelled with its stage.
+    let frames: Vec<recoil::render::Panel> = (0..=last)
+        .map(|f| recoil::render::Panel {
+            pose: whole.poses()[f],
+            label: format!(
+                "{} {:.2} s",
+                if f == b {
+                    "impact"
+                } else {
+                    state(f).map_or("", |s| s.stage())
+                },
+                f as f32 / fps
+            ),
+            props: response.striker.get(f).cloned().unwrap_or_default(),
+        })
+        .collect();
+    let mut gif_options = GifOptions::default();
+    gif_options.frame.title = Some(title.clone());
+    write_file(
+        &out.join("response.gif"),
+        &render_gif(&library.character, &frames, fps, &gif_options)?,
+    )?;
     let ex = reaction.exhaustive;
     let regret = ex.map(|e| {
         if e.error > 0.0 {
@@ -233,7 +256,7 @@ pub fn cmd_respond(
     )?;
     report(json, value, || {
         format!(
-            "{title}\n  aligned at fs {:.1}, fm {:.1} (D {:.3}); exhaustive optimum {} (D {:.3}), regret {:+.1} %\n  timings: physics {:.1} ms, features {:.2} ms, classify {:.3} ms, align {:.2} ms, blend {:.2} ms, total {:.1} ms\n  wrote {}/response.bvh, response.glb, filmstrip.png, report.json",
+            "{title}\n  aligned at fs {:.1}, fm {:.1} (D {:.3}); exhaustive optimum {} (D {:.3}), regret {:+.1} %\n  timings: physics {:.1} ms, features {:.2} ms, classify {:.3} ms, align {:.2} ms, blend {:.2} ms, total {:.1} ms\n  wrote {}/response.bvh, response.glb, response.gif, filmstrip.png, report.json",
             reaction.fs,
             reaction.fm,
             reaction.error,

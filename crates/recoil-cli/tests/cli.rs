@@ -172,6 +172,49 @@ fn export_import_render_round_trip() {
     assert_eq!(&bytes[1..4], b"PNG");
     let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
     assert_eq!(width, 5 * 220);
+    // An animated GIF at the clip's rate, and at a rate asked for.
+    let gif = dir.join("fall_back.gif");
+    let g = |fps: Option<&str>| {
+        let mut args = vec![
+            "render",
+            "--clip",
+            "fall_back",
+            "--out",
+            gif.to_str().unwrap(),
+        ];
+        if let Some(fps) = fps {
+            args.extend(["--fps", fps]);
+        }
+        args.push("--json");
+        json_of(&recoil(&args))
+    };
+    let clip_rate = g(None);
+    let frames = clip_rate["frames"].as_u64().unwrap();
+    assert!(frames >= 20, "{clip_rate}");
+    assert_eq!(frames, clip_rate["clip"]["frames"].as_u64().unwrap());
+    let bytes = std::fs::read(&gif).unwrap();
+    assert_eq!(&bytes[..6], b"GIF89a");
+    assert_eq!(u16::from_le_bytes([bytes[6], bytes[7]]), 480);
+    // GIF frames are image descriptors (0x2C) each after a graphic control extension.
+    let descriptors = bytes
+        .windows(3)
+        .filter(|w| w == &[0x21, 0xF9, 0x04])
+        .count() as u64;
+    assert_eq!(descriptors, frames);
+    let ten = g(Some("10"));
+    assert!(ten["frames"].as_u64().unwrap() < frames / 2, "{ten}");
+    assert_clean_failure(
+        &recoil(&[
+            "render",
+            "--clip",
+            "walk",
+            "--fps",
+            "0",
+            "--out",
+            gif.to_str().unwrap(),
+        ]),
+        "frame rate",
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -57,6 +57,19 @@ impl ActorState {
         }
     }
 
+    /// The stage of a response it belongs to, as the paper's Figure 2 names them: "mocap",
+    /// "simulation" (ragdoll and look-ahead), "blend", "clip", "recovery", "get-up".
+    pub fn stage(self) -> &'static str {
+        match self {
+            ActorState::Mocap => "mocap",
+            ActorState::Ragdoll | ActorState::Lookahead => "simulation",
+            ActorState::Blend => "blend",
+            ActorState::Clip => "clip",
+            ActorState::Recovery => "recovery",
+            ActorState::GetUp => "get-up",
+        }
+    }
+
     /// True while the actor's bodies are simulated.
     pub fn is_dynamic(self) -> bool {
         matches!(

@@ -1,5 +1,8 @@
-//! Filmstrip pictures: poses drawn side by side as shaded capsules from a 3/4 view, with a
-//! ground grid and time labels (tiny-skia, DejaVu Sans through ab_glyph; no system fonts).
+//! Pictures: filmstrips (here) and animated GIFs ([`gif`]). A filmstrip draws poses side by
+//! side as shaded capsules from a 3/4 view, with a ground grid and time labels (tiny-skia,
+//! DejaVu Sans through ab_glyph; no system fonts).
+
+pub mod gif;
 
 use crate::character::{Body, Character, Shape};
 use crate::motion::{Clip, Pose, forward_kinematics};
@@ -17,8 +20,10 @@ pub enum RenderError {
     FrameCount { asked: usize, max: usize },
     #[error("picture size {0}×{1} px is out of range")]
     Size(u32, u32),
-    #[error("cannot encode the PNG: {0}")]
+    #[error("cannot encode the picture: {0}")]
     Encode(String),
+    #[error("an animation needs a finite, positive frame rate, not {0} fps")]
+    Fps(f32),
 }
 
 /// Most panels in one filmstrip.
@@ -74,7 +79,7 @@ fn background() -> Color {
 const TITLE_BAND: f32 = 28.0;
 /// Ground line position from the panel bottom, pixels.
 const GROUND_MARGIN: f32 = 40.0;
-/// Half extent of the ground grid around each pose, metres.
+/// Half extent of the ground grid around each filmstrip pose, metres.
 const GRID_HALF_EXTENT: f32 = 1.5;
 /// Label size, pixels.
 const LABEL_PX: f32 = 15.0;
@@ -109,25 +114,24 @@ pub fn clip_panels(clip: &Clip, frames: usize) -> Result<Vec<Panel>, RenderError
 
 /// Screen projection of one panel.
 struct Camera {
-    right: Vec3,
-    up: Vec3,
-    toward_viewer: Vec3,
+    view: View,
     centre: Vec3,
     origin: (f32, f32),
     ppm: f32,
+    grid_half_extent: f32,
 }
 
 impl Camera {
     fn project(&self, p: Vec3) -> (f32, f32) {
         let d = p - self.centre;
         (
-            self.origin.0 + d.dot(self.right) * self.ppm,
-            self.origin.1 - d.dot(self.up) * self.ppm,
+            self.origin.0 + d.dot(self.view.right) * self.ppm,
+            self.origin.1 - d.dot(self.view.up) * self.ppm,
         )
     }
 
     fn depth(&self, p: Vec3) -> f32 {
-        (p - self.centre).dot(self.toward_viewer)
+        (p - self.centre).dot(self.view.toward_viewer)
     }
 }
 
@@ -154,52 +158,16 @@ pub fn render_panels(
         .filter(|_| options.panel_width >= 32 && options.panel_height >= 32 && width <= 16384)
         .ok_or(RenderError::Size(width, height))?;
     pixmap.fill(background());
-    let font = FontRef::try_from_slice(dejavu::sans::regular())
-        .map_err(|e| RenderError::Encode(e.to_string()))?;
-
-    // The camera turns with the character's heading in the first panel: a 3/4 front view of
-    // the character whichever way the capture faces, fixed over the strip so travel shows.
-    let first = &panels[0].pose;
-    let heading = crate::motion::heading::heading_yaw(first.rotations[0]);
-    let (sa, ca) = (heading + options.azimuth).sin_cos();
-    let (se, ce) = options.elevation.sin_cos();
-    let toward_viewer = Vec3::new(sa * ce, se, ca * ce);
-    let right = Vec3::Y.cross(toward_viewer).normalize();
-    let up = toward_viewer.cross(right);
-
+    let font = font()?;
+    let view = View::facing(&panels[0].pose, options);
     for (k, panel) in panels.iter().enumerate() {
-        // Each panel draws into its own cell, so nothing spills into its neighbours.
-        let mut cell = Pixmap::new(options.panel_width, options.panel_height)
-            .ok_or(RenderError::Size(options.panel_width, options.panel_height))?;
-        cell.fill(background());
         let root = panel.pose.root_position;
-        let camera = Camera {
-            right,
-            up,
-            toward_viewer,
+        let framing = Framing {
             centre: Vec3::new(root.x, 0.0, root.z),
-            origin: (
-                options.panel_width as f32 * 0.5,
-                options.panel_height as f32 - GROUND_MARGIN,
-            ),
-            ppm: options.pixels_per_metre,
+            pixels_per_metre: options.pixels_per_metre,
+            grid_half_extent: GRID_HALF_EXTENT,
         };
-        draw_grid(&mut cell, &camera, options.grid_spacing);
-        draw_scene(&mut cell, &camera, character, panel);
-        let w = text_width(&font, &panel.label, LABEL_PX);
-        let label_at = (
-            (options.panel_width as f32 - w) * 0.5,
-            options.panel_height as f32 - 12.0,
-        );
-        draw_text(
-            &mut cell,
-            &font,
-            &panel.label,
-            label_at.0,
-            label_at.1,
-            LABEL_PX,
-            [40, 40, 40],
-        );
+        let cell = draw_cell(character, panel, &view, &framing, options, &font)?;
         let x0 = k as u32 * options.panel_width;
         pixmap.draw_pixmap(
             x0 as i32,
@@ -232,6 +200,84 @@ pub fn render_panels(
         );
     }
     Ok(pixmap)
+}
+
+/// The embedded label font.
+fn font() -> Result<FontRef<'static>, RenderError> {
+    FontRef::try_from_slice(dejavu::sans::regular()).map_err(|e| RenderError::Encode(e.to_string()))
+}
+
+/// A camera's orientation: fixed over a strip or an animation, so travel shows.
+#[derive(Clone, Copy)]
+struct View {
+    right: Vec3,
+    up: Vec3,
+    toward_viewer: Vec3,
+}
+
+impl View {
+    /// A 3/4 view of `pose`'s character whichever way the capture faces: the camera turns with
+    /// its heading by `options`' azimuth and looks down by its elevation.
+    fn facing(pose: &Pose, options: &FilmstripOptions) -> View {
+        let heading = crate::motion::heading::heading_yaw(pose.rotations[0]);
+        let (sa, ca) = (heading + options.azimuth).sin_cos();
+        let (se, ce) = options.elevation.sin_cos();
+        let toward_viewer = Vec3::new(sa * ce, se, ca * ce);
+        let right = Vec3::Y.cross(toward_viewer).normalize();
+        let up = toward_viewer.cross(right);
+        View {
+            right,
+            up,
+            toward_viewer,
+        }
+    }
+}
+
+/// Where a camera looks and how much it shows.
+struct Framing {
+    /// The ground point drawn at the bottom centre of the panel (above the label band).
+    centre: Vec3,
+    pixels_per_metre: f32,
+    /// The ground grid's half extent around `centre`, metres.
+    grid_half_extent: f32,
+}
+
+/// One panel drawn into its own picture (so nothing spills into its neighbours), the camera
+/// as `framing` says, the label under the character.
+fn draw_cell(
+    character: &Character,
+    panel: &Panel,
+    view: &View,
+    framing: &Framing,
+    options: &FilmstripOptions,
+    font: &FontRef<'_>,
+) -> Result<Pixmap, RenderError> {
+    let mut cell = Pixmap::new(options.panel_width, options.panel_height)
+        .ok_or(RenderError::Size(options.panel_width, options.panel_height))?;
+    cell.fill(background());
+    let camera = Camera {
+        view: *view,
+        centre: framing.centre,
+        origin: (
+            options.panel_width as f32 * 0.5,
+            options.panel_height as f32 - GROUND_MARGIN,
+        ),
+        ppm: framing.pixels_per_metre,
+        grid_half_extent: framing.grid_half_extent,
+    };
+    draw_grid(&mut cell, &camera, options.grid_spacing);
+    draw_scene(&mut cell, &camera, character, panel);
+    let w = text_width(font, &panel.label, LABEL_PX);
+    draw_text(
+        &mut cell,
+        font,
+        &panel.label,
+        (options.panel_width as f32 - w) * 0.5,
+        options.panel_height as f32 - 12.0,
+        LABEL_PX,
+        [40, 40, 40],
+    );
+    Ok(cell)
 }
 
 /// A filmstrip of `frames` evenly spaced frames of `clip`, as PNG bytes.
@@ -276,14 +322,15 @@ fn line(pixmap: &mut Pixmap, a: (f32, f32), b: (f32, f32), width: f32, color: Co
 fn draw_grid(pixmap: &mut Pixmap, camera: &Camera, spacing: f32) {
     let c = camera.centre;
     let colour = Color::from_rgba8(205, 205, 198, 255);
-    let n = (GRID_HALF_EXTENT / spacing).ceil() as i32;
+    let half = camera.grid_half_extent;
+    let n = (half / spacing).ceil() as i32;
     let base_x = (c.x / spacing).round() * spacing;
     let base_z = (c.z / spacing).round() * spacing;
     for i in -n..=n {
         let x = base_x + i as f32 * spacing;
         let z = base_z + i as f32 * spacing;
-        let (z0, z1) = (c.z - GRID_HALF_EXTENT, c.z + GRID_HALF_EXTENT);
-        let (x0, x1) = (c.x - GRID_HALF_EXTENT, c.x + GRID_HALF_EXTENT);
+        let (z0, z1) = (c.z - half, c.z + half);
+        let (x0, x1) = (c.x - half, c.x + half);
         line(
             pixmap,
             camera.project(Vec3::new(x, 0.0, z0)),
@@ -406,7 +453,7 @@ fn draw_shape(
                     let mut n = Vec3::ZERO;
                     n[axis] = sign;
                     let wn = rotation * n;
-                    if wn.dot(camera.toward_viewer) <= 0.0 {
+                    if wn.dot(camera.view.toward_viewer) <= 0.0 {
                         continue;
                     }
                     let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
