@@ -21,6 +21,7 @@ mod motion;
 mod quality;
 mod runtime;
 mod scenarios;
+mod view;
 
 use motion::{ImportArgs, clip_json, cmd_import, cmd_library, cmd_list_maps, import_file};
 
@@ -147,6 +148,21 @@ enum Command {
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
+    },
+    /// A local web viewer: live characters on a runtime stage in the browser; click one to
+    /// throw a ball. Serves 127.0.0.1 only; the first line printed is its address.
+    View {
+        /// Port on 127.0.0.1 (0 picks a free one).
+        #[arg(long, default_value_t = 8080)]
+        port: u16,
+        /// Actors on the stage at the start (walkers and idlers alternating).
+        #[arg(long, default_value_t = 4)]
+        actors: usize,
+        /// Also run the exhaustive search at every decision, to show the regret (slower hits).
+        #[arg(long)]
+        regret: bool,
+        #[command(flatten)]
+        choice: ChoiceArgs,
     },
     /// The full response to an impact; takes `recoil simulate`'s scenario flags.
     Respond {
@@ -569,6 +585,20 @@ fn run(cli: Cli) -> Result<()> {
             out,
             json,
         } => scenarios::cmd_simulate(&library, &scenario.scenario(&library)?, seconds, &out, json),
+        Command::View {
+            port,
+            actors,
+            regret,
+            choice,
+        } => view::cmd_view(
+            &library,
+            choice.choice(&library)?.selector(),
+            &view::ViewArgs {
+                port,
+                actors,
+                regret,
+            },
+        ),
         Command::Demo { out, choice, json } => {
             let scenario = Scenario {
                 base: BaseKind::Walk,
