@@ -6,7 +6,7 @@ use super::{
     FilmstripOptions, Framing, Panel, RenderError, View, background, draw_cell, draw_text, font,
 };
 use crate::character::Character;
-use crate::motion::Clip;
+use crate::motion::{Clip, forward_kinematics};
 use glam::Vec3;
 use rayon::prelude::*;
 use tiny_skia::{Color, Paint, Pixmap, PixmapPaint, Rect, Transform};
@@ -47,39 +47,37 @@ impl Default for GifOptions {
     }
 }
 
-/// Room kept around the root's travel in a still camera's picture: half a body width each
-/// side, the body's height above, metres.
-const BODY_HALF_WIDTH_M: f32 = 0.6;
-const BODY_HEIGHT_M: f32 = 2.0;
+/// Room kept around the bodies' joints in a still camera's picture (limb radii, hands, feet,
+/// the top of the head), metres.
+const BODY_MARGIN_M: f32 = 0.35;
 /// The following camera's ground grid half extent, metres.
 const FOLLOW_GRID_HALF_EXTENT: f32 = 2.5;
 
-/// A still camera that keeps every root position of `roots` (ground points) in the picture,
+/// A still camera that keeps every body joint of every frame (`points`, world) in the picture,
 /// zoomed out no further than `options.min_pixels_per_metre`; `None` if that is not enough.
-fn still_framing(roots: &[Vec3], view: &View, options: &GifOptions) -> Option<Framing> {
+fn still_framing(points: &[Vec3], view: &View, options: &GifOptions) -> Option<Framing> {
     let o = &options.frame;
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for r in roots {
+    for r in points {
         let p = Vec3::new(r.dot(view.right), r.dot(view.up), 0.0);
         lo = lo.min(p);
         hi = hi.max(p);
     }
     let extent = hi - lo;
     let usable_height = o.panel_height as f32 - super::GROUND_MARGIN;
-    let fit = ((o.panel_width as f32) / (extent.x + 2.0 * BODY_HALF_WIDTH_M))
-        .min(usable_height / (extent.y + BODY_HEIGHT_M));
+    let fit = ((o.panel_width as f32) / (extent.x + 2.0 * BODY_MARGIN_M))
+        .min(usable_height / (extent.y + 2.0 * BODY_MARGIN_M));
     let pixels_per_metre = o.pixels_per_metre.min(fit);
     if pixels_per_metre < options.min_pixels_per_metre {
         return None;
     }
-    // The ground point under the middle of the travel on screen: horizontally centred, the
-    // travel's lowest screen point on the ground line.
+    // The ground point drawn at the bottom centre: the motion horizontally centred, its
+    // lowest screen point a margin above the ground line.
     let mid_right = (lo.x + hi.x) * 0.5;
-    let low = lo.y;
-    let centre = solve_ground_point(view, mid_right, low);
-    let far = roots
+    let centre = solve_ground_point(view, mid_right, lo.y - BODY_MARGIN_M);
+    let far = points
         .iter()
-        .map(|r| r.distance(centre))
+        .map(|r| (*r * Vec3::new(1.0, 0.0, 1.0)).distance(centre))
         .fold(0.0f32, f32::max);
     Some(Framing {
         centre,
@@ -161,7 +159,11 @@ pub fn render_gif(
         .iter()
         .map(|p| p.pose.root_position * Vec3::new(1.0, 0.0, 1.0))
         .collect();
-    let still = still_framing(&roots, &view, options);
+    let joints: Vec<Vec3> = panels
+        .iter()
+        .flat_map(|p| forward_kinematics(character, &p.pose).map(|t| t.position))
+        .collect();
+    let still = still_framing(&joints, &view, options);
     let window = (options.follow_s.max(0.0) * fps).round() as usize;
     let count = panels.len();
     let frames = panels
