@@ -247,6 +247,20 @@ impl Builder {
         )
     }
 
+    /// An integer accessor (`component`, `normalized` or not) over `bytes` for `target`.
+    fn integers(
+        &mut self,
+        bytes: &[u8],
+        count: usize,
+        component: json::accessor::ComponentType,
+        kind: json::accessor::Type,
+        target: json::buffer::Target,
+        normalized: bool,
+    ) -> json::Index<json::Accessor> {
+        let view = self.view(bytes, Some(target));
+        self.push_accessor(view, count, component, kind, None, None, normalized)
+    }
+
     #[allow(clippy::too_many_arguments)]
     fn push_accessor(
         &mut self,
@@ -297,6 +311,7 @@ impl Builder {
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
         );
+        use json::accessor::ComponentType::{U8, U16};
         use json::accessor::Type;
         use json::buffer::Target::{ArrayBuffer, ElementArrayBuffer};
         let positions = self.accessor(
@@ -316,16 +331,7 @@ impl Builder {
         let weights: Vec<f32> = (0..count).flat_map(|_| [1.0, 0.0, 0.0, 0.0]).collect();
         let weights = self.accessor(&weights, count, Type::Vec4, Some(ArrayBuffer), None);
         let joints: Vec<u8> = mesh.joints.iter().flat_map(|&j| [j, 0, 0, 0]).collect();
-        let view = self.view(&joints, Some(ArrayBuffer));
-        let joints = self.push_accessor(
-            view,
-            count,
-            json::accessor::ComponentType::U8,
-            Type::Vec4,
-            None,
-            None,
-            false,
-        );
+        let joints = self.integers(&joints, count, U8, Type::Vec4, ArrayBuffer, false);
         let colours: Vec<u8> = mesh
             .joints
             .iter()
@@ -336,25 +342,14 @@ impl Builder {
                 [c[0], c[1], c[2], 255]
             })
             .collect();
-        let view = self.view(&colours, Some(ArrayBuffer));
-        let colours = self.push_accessor(
-            view,
-            count,
-            json::accessor::ComponentType::U8,
-            Type::Vec4,
-            None,
-            None,
-            true,
-        );
+        let colours = self.integers(&colours, count, U8, Type::Vec4, ArrayBuffer, true);
         let indices: Vec<u8> = mesh.indices.iter().flat_map(|i| i.to_le_bytes()).collect();
-        let view = self.view(&indices, Some(ElementArrayBuffer));
-        let indices = self.push_accessor(
-            view,
+        let indices = self.integers(
+            &indices,
             mesh.indices.len(),
-            json::accessor::ComponentType::U16,
+            U16,
             Type::Scalar,
-            None,
-            None,
+            ElementArrayBuffer,
             false,
         );
         let material = self.root.push(json::Material {
