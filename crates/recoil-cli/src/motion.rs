@@ -1,10 +1,10 @@
 //! The motion commands: `recoil import` (and the import behind `render --bvh`), `--list-maps`,
 //! and `recoil library`.
 
-use crate::{merge, report, report_json, write_file};
+use crate::{merge, report, report_json};
 use anyhow::{Context, Result};
 use recoil::library::{Library, Motion};
-use recoil::motion::bvh::{Bvh, write_clip};
+use recoil::motion::bvh::Bvh;
 use recoil::motion::retarget::{JointMap, RetargetOptions, import};
 use recoil::motion::{Clip, HeadingFrame};
 use recoil::{Body, Character};
@@ -28,6 +28,8 @@ pub(crate) struct Imported {
     pub(crate) map: String,
     /// How faithfully the retarget followed the source (none for recoil's own skeleton).
     pub(crate) check: Option<recoil::motion::retarget::RetargetCheck>,
+    /// The source's axes as read (none for recoil's own skeleton).
+    pub(crate) axes: Option<recoil::motion::retarget::SourceAxes>,
 }
 
 /// `file` retargeted onto `character` (without `--map`: through the built-in map that fits
@@ -69,17 +71,29 @@ pub(crate) fn import_file(
     if args.map.is_none() && used != "character" {
         eprintln!("recoil: no --map given: the built-in '{used}' map fits");
     }
-    let check = match &map {
-        Some(m) => Some(recoil::motion::retarget::check_retarget(
-            &bvh, m, character, &options, &clip,
-        )?),
-        None => None,
+    let (check, axes) = match &map {
+        Some(m) => (
+            Some(recoil::motion::retarget::check_retarget(
+                &bvh, m, character, &options, &clip,
+            )?),
+            Some(recoil::motion::retarget::source_axes(&bvh, m, args.scale)?),
+        ),
+        None => (None, None),
     };
+    if let Some(a) = &axes
+        && a.from == recoil::motion::retarget::AxesFrom::Motion
+    {
+        eprintln!(
+            "recoil: the rest skeleton is not a standing pose: axes from the motion (up {}, forward {})",
+            a.up, a.forward
+        );
+    }
     Ok(Imported {
         clip,
         warnings,
         map: used,
         check,
+        axes,
     })
 }
 
@@ -107,8 +121,9 @@ pub(crate) fn cmd_import(
         warnings,
         map,
         check,
+        axes,
     } = import_file(character, file, args)?;
-    write_file(out, write_clip(&clip, character).as_bytes())?;
+    crate::write_motion(out, &clip, character)?;
     let value = json!({
         "input": file.display().to_string(),
         "output": out.display().to_string(),
@@ -116,6 +131,7 @@ pub(crate) fn cmd_import(
         "clip": clip_json(&clip),
         "warnings": warnings,
         "check": check,
+        "axes": axes,
     });
     report(json, value, || {
         let mut line = format!(

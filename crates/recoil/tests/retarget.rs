@@ -422,3 +422,313 @@ fn the_self_check_reports_bone_directions_and_root_height_against_the_source() {
     let off = check.bones.iter().filter(|b| b.max_deg > 30.0).count();
     assert!(off >= 5, "{check:?}");
 }
+
+/// The same motion on a rig whose rest skeleton is not a standing pose but has its bones
+/// along +X (as LAFAN1's and Bandai Namco's do): every joint's frame turned by A_j, the
+/// rotation taking +X onto its first child's rest offset; offsets re-expressed in the turned
+/// parent frames; local rotations R'_j = A_parent⁻¹ R_j A_j. World motion is unchanged.
+fn along_x(bvh: &Bvh) -> Bvh {
+    let n = bvh.joints.len();
+    let mut turn = vec![Quat::IDENTITY; n];
+    for i in 0..n {
+        let child = bvh
+            .joints
+            .iter()
+            .position(|c| c.parent == Some(i) && c.offset.length() > 1e-6);
+        turn[i] = match child {
+            Some(c) => Quat::from_rotation_arc(Vec3::X, bvh.joints[c].offset.normalize()),
+            None => bvh.joints[i].parent.map_or(Quat::IDENTITY, |p| turn[p]),
+        };
+    }
+    let parent_turn = |i: usize| bvh.joints[i].parent.map_or(Quat::IDENTITY, |p| turn[p]);
+    let mut joints = bvh.joints.clone();
+    for (i, j) in joints.iter_mut().enumerate() {
+        if j.parent.is_some() {
+            j.offset = parent_turn(i).inverse() * bvh.joints[i].offset;
+        }
+    }
+    let mut values = Vec::with_capacity(bvh.values().len());
+    for f in 0..bvh.frame_count() {
+        for (i, j) in joints.iter().enumerate() {
+            if j.channels.is_empty() {
+                continue;
+            }
+            let q = parent_turn(i).inverse() * bvh.local_rotation(i, f) * turn[i];
+            let t = parent_turn(i).inverse() * (bvh.local_translation(i, f) - bvh.joints[i].offset);
+            let rot = euler_order(&j.channels).map(|o| q.to_euler(o));
+            let mut k = 0;
+            for c in &j.channels {
+                values.push(match c {
+                    Channel::Xposition => t.x,
+                    Channel::Yposition => t.y,
+                    Channel::Zposition => t.z,
+                    _ => {
+                        let (a, b, cc) = rot.expect("three rotation channels");
+                        k += 1;
+                        [a, b, cc][k - 1].to_degrees()
+                    }
+                });
+            }
+        }
+    }
+    Bvh::new(joints, bvh.frame_time, values).unwrap()
+}
+
+#[test]
+fn a_rest_pose_with_every_bone_along_x_takes_its_axes_from_the_motion() {
+    use recoil::motion::retarget::{AxesFrom, source_axes};
+    let c = &library().character;
+    let walk = asset_bvh("cmu/35_04_walk_30fps.bvh");
+    let x_rig = along_x(&walk);
+    // The world motion is the same; the rest is no standing pose.
+    let (_, a) = walk.world_transforms(10);
+    let (_, b) = x_rig.world_transforms(10);
+    assert!(a.iter().zip(&b).all(|(p, q)| p.distance(*q) < 1e-3));
+    let map = JointMap::cmu();
+    assert_eq!(source_axes(&walk, &map, None).unwrap().from, AxesFrom::Rest);
+    let axes = source_axes(&x_rig, &map, None).unwrap();
+    assert_eq!(axes.from, AxesFrom::Motion, "{axes:?}");
+    assert_eq!(
+        (axes.up.as_str(), axes.forward.as_str()),
+        ("+y", "+z"),
+        "{axes:?}"
+    );
+
+    let options = RetargetOptions::default();
+    let reference = retarget(&walk, &map, c, &options, "walk").unwrap();
+    let clip = retarget(&x_rig, &map, c, &options, "walk along x").unwrap();
+    let (mut angles, mut root) = (Vec::new(), 0.0f32);
+    for (p, q) in reference.poses().iter().zip(clip.poses()) {
+        let (fa, fb) = (forward_kinematics(c, p), forward_kinematics(c, q));
+        for body in Body::ALL {
+            let Some(child) = body.main_child() else {
+                continue;
+            };
+            let da = fa[child.index()].position - fa[body.index()].position;
+            let db = fb[child.index()].position - fb[body.index()].position;
+            // The trunk folds in joints the character lacks (lower back, neck); it is judged
+            // against the source below.
+            if !matches!(body, Body::Pelvis | Body::Chest) {
+                angles.push(da.angle_between(db).to_degrees());
+            }
+        }
+        root = root.max(p.root_position.distance(q.root_position));
+    }
+    angles.sort_by(f32::total_cmp);
+    let (median, p95) = (angles[angles.len() / 2], angles[angles.len() * 95 / 100]);
+    let heading = |c: &Clip| {
+        recoil::motion::heading::heading_yaw(c.poses().last().unwrap().rotations[0]).to_degrees()
+    };
+    eprintln!(
+        "bone directions against the standing rig: median {median:.1}°, p95 {p95:.1}°; root {root:.3} m; heading {:.1}° vs {:.1}°",
+        heading(&clip),
+        heading(&reference)
+    );
+    assert!(median < 0.5 && p95 < 2.0, "median {median}°, p95 {p95}°");
+    // The pelvis and chest fold in joints the character lacks (CMU's lower back and neck): a
+    // standing rest takes their rest rotation as the bend to keep, a rest that is no standing
+    // pose cannot, and the motion's first frame is taken instead. Against the source itself,
+    // bone by bone, it is as faithful as the standing rig's import.
+    let check = |bvh: &Bvh, clip: &Clip| {
+        recoil::motion::retarget::check_retarget(bvh, &map, c, &options, clip).unwrap()
+    };
+    let (ours, theirs) = (check(&x_rig, &clip), check(&walk, &reference));
+    for (a, b) in ours.bones.iter().zip(&theirs.bones) {
+        assert!(
+            a.median_deg < b.median_deg + 3.0 && a.max_deg < b.max_deg + 6.0,
+            "{}: {a:?} against the standing rig's {b:?}",
+            a.bone
+        );
+    }
+    assert!((heading(&clip) - heading(&reference)).abs() < 10.0);
+    assert!(root < 0.08, "root {root} m");
+
+    // A map can say the axes outright.
+    let mut told = map.clone();
+    told.up = Some("+y".into());
+    told.forward = Some("+z".into());
+    assert_eq!(
+        source_axes(&x_rig, &told, None).unwrap().from,
+        AxesFrom::Map
+    );
+    for bad in [
+        "up = \"sideways\"\n[joints]\nroot = \"Hips\"",
+        "up = \"+y\"\nforward = \"-y\"\n[joints]\nroot = \"Hips\"",
+        "forward = \"+z\"\n[joints]\nroot = \"Hips\"",
+    ] {
+        assert!(
+            matches!(
+                JointMap::from_toml(bad, "bad.toml"),
+                Err(RetargetError::BadAxis { .. })
+            ),
+            "{bad}"
+        );
+    }
+}
+
+/// A small T-pose rig with CMU names, two frames (the second bends the elbows and nods the
+/// head); with `side_branches`, a jaw is the head's first child and a thumb the hands' (where
+/// a first-child tip search would point the head and forearms).
+fn small_rig(side_branches: bool) -> Bvh {
+    fn joint(name: &str, offset: [f32; 3], children: &[String]) -> String {
+        let body = if children.is_empty() {
+            "End Site\n{\nOFFSET 0 1 0\n}\n".to_string()
+        } else {
+            children.concat()
+        };
+        format!(
+            "JOINT {name}\n{{\nOFFSET {} {} {}\nCHANNELS 3 Zrotation Xrotation Yrotation\n{body}}}\n",
+            offset[0], offset[1], offset[2]
+        )
+    }
+    let end = |offset: [f32; 3]| {
+        format!(
+            "End Site\n{{\nOFFSET {} {} {}\n}}\n",
+            offset[0], offset[1], offset[2]
+        )
+    };
+    let with_end = |name: &str, offset: [f32; 3], tip: [f32; 3]| {
+        format!(
+            "JOINT {name}\n{{\nOFFSET {} {} {}\nCHANNELS 3 Zrotation Xrotation Yrotation\n{}}}\n",
+            offset[0],
+            offset[1],
+            offset[2],
+            end(tip)
+        )
+    };
+    let hand = |side: &str, sign: f32| {
+        let mut children = Vec::new();
+        if side_branches {
+            children.push(with_end(
+                &format!("{side}HandThumb1"),
+                [2.0 * sign, 0.0, 4.0],
+                [2.0 * sign, 0.0, 3.0],
+            ));
+        }
+        children.push(with_end(
+            &format!("{side}HandIndex1"),
+            [8.0 * sign, 0.0, 0.0],
+            [4.0 * sign, 0.0, 0.0],
+        ));
+        joint(&format!("{side}Hand"), [25.0 * sign, 0.0, 0.0], &children)
+    };
+    let arm = |side: &str, sign: f32| {
+        joint(
+            &format!("{side}Arm"),
+            [15.0 * sign, 15.0, 0.0],
+            &[joint(
+                &format!("{side}ForeArm"),
+                [25.0 * sign, 0.0, 0.0],
+                &[hand(side, sign)],
+            )],
+        )
+    };
+    let leg = |side: &str, sign: f32| {
+        joint(
+            &format!("{side}UpLeg"),
+            [10.0 * sign, -5.0, 0.0],
+            &[joint(
+                &format!("{side}Leg"),
+                [0.0, -45.0, 0.0],
+                &[with_end(
+                    &format!("{side}Foot"),
+                    [0.0, -45.0, 0.0],
+                    [0.0, -5.0, 15.0],
+                )],
+            )],
+        )
+    };
+    let mut head_children = Vec::new();
+    if side_branches {
+        head_children.push(with_end("Jaw", [0.0, -3.0, 6.0], [0.0, -2.0, 4.0]));
+    }
+    head_children.push(with_end("HeadTop", [0.0, 12.0, 0.0], [0.0, 1.0, 0.0]));
+    let neck = joint(
+        "Neck1",
+        [0.0, 20.0, 0.0],
+        &[joint("Head", [0.0, 10.0, 0.0], &head_children)],
+    );
+    let spine = joint(
+        "Spine",
+        [0.0, 10.0, 0.0],
+        &[joint(
+            "Spine1",
+            [0.0, 20.0, 0.0],
+            &[neck, arm("Left", 1.0), arm("Right", -1.0)],
+        )],
+    );
+    let text = format!(
+        "HIERARCHY\nROOT Hips\n{{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n{}{}{}}}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n",
+        leg("Left", 1.0),
+        leg("Right", -1.0),
+        spine
+    );
+    let channels = 6 + 3 * text.matches("CHANNELS 3").count();
+    let text =
+        format!("{text}{}\n", vec!["0"; channels].join(" ")).replace("Frames: 2", "Frames: 1");
+    let bvh = Bvh::parse(text.as_bytes(), "small.bvh").unwrap();
+    // Frame 0 the rest; frame 1 bends the elbows 60° and nods the head 20°.
+    let mut values = Vec::new();
+    for frame in 0..2 {
+        for j in &bvh.joints {
+            if j.channels.is_empty() {
+                continue;
+            }
+            for c in &j.channels {
+                let bend = frame == 1 && c == &Channel::Zrotation && j.name.ends_with("ForeArm");
+                let nod = frame == 1 && c == &Channel::Xrotation && j.name == "Head";
+                values.push(match c {
+                    Channel::Yposition => 95.0,
+                    _ if bend => 60.0,
+                    _ if nod => 20.0,
+                    _ => 0.0,
+                });
+            }
+        }
+    }
+    Bvh::new(bvh.joints.clone(), 1.0 / 30.0, values).unwrap()
+}
+
+#[test]
+fn tips_follow_anatomy_past_thumbs_and_jaws_or_the_maps_tips_table() {
+    let c = &library().character;
+    let options = RetargetOptions::default();
+    let map = JointMap::cmu();
+    let plain = retarget(&small_rig(false), &map, c, &options, "plain").unwrap();
+    let branched = retarget(&small_rig(true), &map, c, &options, "branched").unwrap();
+    // A thumb or a jaw first in the file changes nothing.
+    assert_same_clip(&plain, &branched, 1e-4, 1e-5);
+    // A forearm points at its wrist: in the T-pose, the character's forearm lies along its
+    // rest, so frame 0 leaves it unturned.
+    let p = plain.poses()[0];
+    for body in [Body::ForearmL, Body::ForearmR] {
+        assert!(
+            recoil::motion::pose::rotation_angle_between(p.rotations[body.index()], Quat::IDENTITY)
+                < 0.05,
+            "{}",
+            body.name()
+        );
+    }
+    // The map's tips table points a body at the joint it names.
+    let mut to_jaw = map.clone();
+    to_jaw.tips.insert("head".into(), "Jaw".into());
+    let jawed = retarget(&small_rig(true), &to_jaw, c, &options, "jawed").unwrap();
+    let turned = recoil::motion::pose::rotation_angle_between(
+        jawed.poses()[0].rotations[Body::Head.index()],
+        branched.poses()[0].rotations[Body::Head.index()],
+    );
+    assert!(turned > 0.3, "the head follows the jaw: {turned} rad");
+    let mut bad = map.clone();
+    bad.tips.insert("head".into(), "Snout".into());
+    assert!(matches!(
+        retarget(&small_rig(true), &bad, c, &options, "bad"),
+        Err(RetargetError::MissingSourceJoint { .. })
+    ));
+    assert!(matches!(
+        JointMap::from_toml(
+            "[joints]\nroot = \"Hips\"\n[tips]\nsnout = \"Jaw\"",
+            "t.toml"
+        ),
+        Err(RetargetError::UnknownCharacterJoint { .. })
+    ));
+}
