@@ -732,3 +732,52 @@ fn tips_follow_anatomy_past_thumbs_and_jaws_or_the_maps_tips_table() {
         Err(RetargetError::UnknownCharacterJoint { .. })
     ));
 }
+
+#[test]
+fn every_built_in_map_is_detected_on_its_rig_and_reads_it_as_the_cmu_map_reads_cmu() {
+    use recoil::motion::retarget::{BUILTIN_MAPS, MapChoice, detect_map};
+    let c = &library().character;
+    let cmu = JointMap::cmu();
+    let reference = import(
+        &asset_bvh("cmu/35_04_walk_30fps.bvh"),
+        Some(&cmu),
+        c,
+        &RetargetOptions::default(),
+        "cmu",
+    )
+    .unwrap();
+    for builtin in BUILTIN_MAPS
+        .iter()
+        .filter(|m| m.name != "cmu" && m.name != "deepmimic")
+    {
+        let map = JointMap::from_toml(builtin.toml, builtin.name).unwrap();
+        // The CMU walk with its mapped joints named as this rig names them, the others renamed
+        // out of the way.
+        let rename: std::collections::HashMap<String, String> = cmu
+            .joints
+            .iter()
+            .filter_map(|(k, v)| map.joints.get(k).map(|ours| (v.clone(), ours.clone())))
+            .collect();
+        let rig = renamed_walk(|n| rename.get(n).cloned().unwrap_or_else(|| format!("x_{n}")));
+        match detect_map(&rig) {
+            Ok(MapChoice::Builtin { name, .. }) => assert_eq!(name, builtin.name),
+            other => panic!("{}: {other:?}", builtin.name),
+        }
+        let clip = import(&rig, None, c, &RetargetOptions::default(), builtin.name).unwrap();
+        for (a, b) in clip.poses().iter().zip(reference.poses()) {
+            let (fa, fb) = (forward_kinematics(c, a), forward_kinematics(c, b));
+            for body in Body::ALL {
+                // A map that leaves a joint out (Kinect's waist) folds it into its neighbours.
+                if !map.joints.contains_key(body.joint_name()) {
+                    continue;
+                }
+                let i = body.index();
+                assert!(
+                    fa[i].rotation.angle_between(fb[i].rotation) < 2e-3,
+                    "{}: {body:?}",
+                    builtin.name
+                );
+            }
+        }
+    }
+}

@@ -55,7 +55,7 @@ pub struct BuiltinMap {
 }
 
 /// The built-in maps, in the order detection tries them.
-pub const BUILTIN_MAPS: [BuiltinMap; 3] = [
+pub const BUILTIN_MAPS: [BuiltinMap; 12] = [
     BuiltinMap {
         name: "cmu",
         covers: "CMU Graphics Lab (cgspeed BVH conversion)",
@@ -63,13 +63,58 @@ pub const BUILTIN_MAPS: [BuiltinMap; 3] = [
     },
     BuiltinMap {
         name: "humanik",
-        covers: "MotionBuilder / HumanIK; Mixamo (any `prefix:` namespace)",
+        covers: "MotionBuilder / HumanIK; Mixamo (any `prefix:` namespace); LAFAN1; Perception Neuron",
         toml: include_str!("../../../../assets/maps/humanik.toml"),
     },
     BuiltinMap {
         name: "deepmimic",
         covers: "DeepMimic humanoid",
         toml: include_str!("../../../../assets/maps/deepmimic.toml"),
+    },
+    BuiltinMap {
+        name: "unreal",
+        covers: "Unreal Engine mannequin; MakeHuman's game-engine skeleton",
+        toml: include_str!("../../../../assets/maps/unreal.toml"),
+    },
+    BuiltinMap {
+        name: "optitrack",
+        covers: "OptiTrack Motive",
+        toml: include_str!("../../../../assets/maps/optitrack.toml"),
+    },
+    BuiltinMap {
+        name: "xsens",
+        covers: "Xsens MVN BVH export (MocapBank)",
+        toml: include_str!("../../../../assets/maps/xsens.toml"),
+    },
+    BuiltinMap {
+        name: "kinect",
+        covers: "Kinect v2 joint names",
+        toml: include_str!("../../../../assets/maps/kinect.toml"),
+    },
+    BuiltinMap {
+        name: "biped",
+        covers: "3ds Max Biped (`Bip01 …`)",
+        toml: include_str!("../../../../assets/maps/biped.toml"),
+    },
+    BuiltinMap {
+        name: "daz",
+        covers: "Daz Studio Genesis 3 / 8 (bend and twist bones)",
+        toml: include_str!("../../../../assets/maps/daz.toml"),
+    },
+    BuiltinMap {
+        name: "poser",
+        covers: "Poser; classic Daz figures",
+        toml: include_str!("../../../../assets/maps/poser.toml"),
+    },
+    BuiltinMap {
+        name: "makehuman",
+        covers: "MakeHuman default skeleton",
+        toml: include_str!("../../../../assets/maps/makehuman.toml"),
+    },
+    BuiltinMap {
+        name: "bandai",
+        covers: "Bandai Namco Research Motion dataset",
+        toml: include_str!("../../../../assets/maps/bandai.toml"),
     },
 ];
 
