@@ -1,12 +1,17 @@
 //! Fuzzes the BVH reader and everything a parsed file flows into: import onto the default
 //! character (CMU map, or direct decoding of files on the character's own skeleton), a
 //! retarget through a map made from the file's own joints (so axis, unit and rest-correction
-//! inference run on arbitrary skeletons), then export and re-import. None of it may panic.
+//! inference run on arbitrary skeletons — rests that are no standing pose take their axes from
+//! the motion), its self-check and glTF export, then BVH export and re-import. None of it may
+//! panic.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
 use recoil::motion::bvh::{Bvh, write_clip};
-use recoil::motion::retarget::{JointMap, RetargetOptions, import, retarget};
+use recoil::motion::gltf::clips_gltf;
+use recoil::motion::retarget::{
+    JointMap, RetargetOptions, check_retarget, import, retarget, source_axes,
+};
 use std::sync::OnceLock;
 
 fn character() -> &'static recoil::Character {
@@ -29,8 +34,13 @@ fuzz_target!(|data: &[u8]| {
         .zip(bvh.joint_names())
         .map(|(c, s)| (c.to_string(), s.to_string()))
         .collect();
-    let map = JointMap { scale: None, joints };
+    let map = JointMap { joints, ..JointMap::default() };
     if let Ok(clip) = retarget(&bvh, &map, character, &options, "fuzz") {
         assert!(clip.poses().iter().all(|p| p.is_finite()), "retarget produced non-finite poses");
+        let axes = source_axes(&bvh, &map, None).expect("axes of a file that retargets");
+        assert!(!axes.up.is_empty() && !axes.forward.is_empty());
+        let _ = check_retarget(&bvh, &map, character, &options, &clip);
+        let gltf = clips_gltf(character, &[&clip]).expect("a retargeted clip exports as glTF");
+        gltf.to_glb().expect("and as a .glb");
     }
 });

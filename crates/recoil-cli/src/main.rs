@@ -55,7 +55,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Retarget a BVH file onto the character and write it as BVH.
+    /// Retarget a BVH file onto the character and write it (BVH, glTF or JSON).
     Import {
         /// The BVH file to import.
         #[arg(required_unless_present = "list_maps")]
@@ -70,13 +70,18 @@ enum Command {
         /// Metres per source unit (default: the map's `scale`, else inferred from the height).
         #[arg(long)]
         scale: Option<f32>,
-        /// Where to write the retargeted BVH.
+        /// Where to write the result (BVH; .glb, .gltf or .json as for export).
         #[arg(long, value_name = "OUT.bvh", required_unless_present = "list_maps")]
         out: Option<PathBuf>,
         /// Refuse a `Frames:` header that miscounts the data and a torn last row (by default
         /// the complete rows are read, with a warning).
         #[arg(long)]
         strict: bool,
+        /// Clean the result as the library's clips are at load: limbs out of the floor, pops
+        /// smoothed, the root following floor contact (no hovering or sinking while lying or
+        /// rolling), planted feet held.
+        #[arg(long)]
+        clean: bool,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -544,6 +549,7 @@ fn run(cli: Cli) -> Result<()> {
             map,
             scale,
             strict,
+            clean,
             json,
             ..
         } => cmd_import(
@@ -553,6 +559,7 @@ fn run(cli: Cli) -> Result<()> {
                 map: map.as_deref(),
                 scale,
                 strict,
+                clean,
             },
             &out,
             json,
@@ -709,6 +716,7 @@ fn run(cli: Cli) -> Result<()> {
                         map: map.as_deref(),
                         scale: None,
                         strict: false,
+                        clean: false,
                     };
                     let clip = import_file(&library.character, &file, &args)?.clip;
                     if mirror {

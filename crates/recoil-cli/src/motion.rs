@@ -16,6 +16,8 @@ pub(crate) struct ImportArgs<'a> {
     pub(crate) map: Option<&'a Path>,
     pub(crate) scale: Option<f32>,
     pub(crate) strict: bool,
+    /// Clean the result as the library's clips are ([`recoil::motion::clean::clean_clip`]).
+    pub(crate) clean: bool,
 }
 
 /// What [`import_file`] read and how.
@@ -66,8 +68,12 @@ pub(crate) fn import_file(
         scale: args.scale,
         ..RetargetOptions::default()
     };
-    let clip = import(&bvh, map.as_ref(), character, &options, &name)
+    let mut clip = import(&bvh, map.as_ref(), character, &options, &name)
         .with_context(|| file.display().to_string())?;
+    if args.clean {
+        let config = recoil::motion::clean::CleanConfig::default();
+        clip = recoil::motion::clean::clean_clip(&clip, character, &config)?.0;
+    }
     if args.map.is_none() && used != "character" {
         eprintln!("recoil: no --map given: the built-in '{used}' map fits");
     }

@@ -64,31 +64,12 @@ fn transformed(bvh: &Bvh, turn: Quat, scale: f32, order: Option<[Channel; 3]>) -
             }
         }
     }
-    let mut values = Vec::with_capacity(bvh.values().len());
-    for f in 0..bvh.frame_count() {
-        for (i, j) in joints.iter().enumerate() {
-            if j.channels.is_empty() {
-                continue;
-            }
-            let q = turn * bvh.local_rotation(i, f) * turn.inverse();
-            let t = turn * (bvh.local_translation(i, f) - bvh.joints[i].offset) * scale;
-            let rot = euler_order(&j.channels).map(|o| q.to_euler(o));
-            let mut k = 0;
-            for c in &j.channels {
-                values.push(match c {
-                    Channel::Xposition => t.x,
-                    Channel::Yposition => t.y,
-                    Channel::Zposition => t.z,
-                    _ => {
-                        let (a, b, cc) = rot.expect("three rotation channels");
-                        k += 1;
-                        [a, b, cc][k - 1].to_degrees()
-                    }
-                });
-            }
-        }
-    }
-    Bvh::new(joints, bvh.frame_time, values).unwrap()
+    encode(joints, bvh.frame_count(), bvh.frame_time, |i, f| {
+        (
+            turn * bvh.local_rotation(i, f) * turn.inverse(),
+            turn * (bvh.local_translation(i, f) - bvh.joints[i].offset) * scale,
+        )
+    })
 }
 
 fn assert_same_clip(a: &Clip, b: &Clip, rot_tol: f32, pos_tol: f32) {
@@ -447,31 +428,12 @@ fn along_x(bvh: &Bvh) -> Bvh {
             j.offset = parent_turn(i).inverse() * bvh.joints[i].offset;
         }
     }
-    let mut values = Vec::with_capacity(bvh.values().len());
-    for f in 0..bvh.frame_count() {
-        for (i, j) in joints.iter().enumerate() {
-            if j.channels.is_empty() {
-                continue;
-            }
-            let q = parent_turn(i).inverse() * bvh.local_rotation(i, f) * turn[i];
-            let t = parent_turn(i).inverse() * (bvh.local_translation(i, f) - bvh.joints[i].offset);
-            let rot = euler_order(&j.channels).map(|o| q.to_euler(o));
-            let mut k = 0;
-            for c in &j.channels {
-                values.push(match c {
-                    Channel::Xposition => t.x,
-                    Channel::Yposition => t.y,
-                    Channel::Zposition => t.z,
-                    _ => {
-                        let (a, b, cc) = rot.expect("three rotation channels");
-                        k += 1;
-                        [a, b, cc][k - 1].to_degrees()
-                    }
-                });
-            }
-        }
-    }
-    Bvh::new(joints, bvh.frame_time, values).unwrap()
+    encode(joints, bvh.frame_count(), bvh.frame_time, |i, f| {
+        (
+            parent_turn(i).inverse() * bvh.local_rotation(i, f) * turn[i],
+            parent_turn(i).inverse() * (bvh.local_translation(i, f) - bvh.joints[i].offset),
+        )
+    })
 }
 
 #[test]
@@ -780,4 +742,108 @@ fn every_built_in_map_is_detected_on_its_rig_and_reads_it_as_the_cmu_map_reads_c
             }
         }
     }
+}
+
+/// `bvh` with its frames' channels rewritten: `channels(joint, frame)` gives each joint's local
+/// (rotation, translation-minus-offset), encoded in the joints' own channel orders.
+fn encode(
+    joints: Vec<recoil::motion::bvh::BvhJoint>,
+    frames: usize,
+    frame_time: f64,
+    local: impl Fn(usize, usize) -> (Quat, Vec3),
+) -> Bvh {
+    let mut values = Vec::new();
+    for f in 0..frames {
+        for (i, j) in joints.iter().enumerate() {
+            if j.channels.is_empty() {
+                continue;
+            }
+            let (q, t) = local(i, f);
+            let rot = euler_order(&j.channels).map(|o| q.to_euler(o));
+            let mut k = 0;
+            for c in &j.channels {
+                values.push(match c {
+                    Channel::Xposition => t.x,
+                    Channel::Yposition => t.y,
+                    Channel::Zposition => t.z,
+                    _ => {
+                        let (a, b, cc) = rot.expect("three rotation channels");
+                        k += 1;
+                        [a, b, cc][k - 1].to_degrees()
+                    }
+                });
+            }
+        }
+    }
+    Bvh::new(joints, frame_time, values).unwrap()
+}
+
+#[test]
+fn a_root_pivot_on_the_floor_and_a_rotation_only_root_import() {
+    use recoil::motion::bvh::BvhJoint;
+    let c = &library().character;
+    let walk = asset_bvh("cmu/35_04_walk_30fps.bvh");
+    let options = RetargetOptions::default();
+    let reference = retarget(&walk, &JointMap::cmu(), c, &options, "walk").unwrap();
+
+    // A pivot root on the floor under the hips carries the travel; the hips (a 6-channel
+    // joint below it) carry the height and the turn. The map's root is still the hips.
+    let mut joints = vec![BvhJoint {
+        name: "Reference".into(),
+        parent: None,
+        offset: Vec3::ZERO,
+        channels: vec![
+            Channel::Xposition,
+            Channel::Yposition,
+            Channel::Zposition,
+            Channel::Zrotation,
+            Channel::Xrotation,
+            Channel::Yrotation,
+        ],
+        first_channel: 0,
+        end_site: false,
+        line: 0,
+    }];
+    for j in &walk.joints {
+        let mut j = j.clone();
+        j.parent = Some(j.parent.map_or(0, |p| p + 1));
+        joints.push(j);
+    }
+    let pivot = encode(joints, walk.frame_count(), walk.frame_time, |i, f| {
+        let hips = walk.local_translation(0, f);
+        match i {
+            0 => (Quat::IDENTITY, Vec3::new(hips.x, 0.0, hips.z)),
+            1 => (
+                walk.local_rotation(0, f),
+                Vec3::new(0.0, hips.y, 0.0) - walk.joints[0].offset,
+            ),
+            _ => (
+                walk.local_rotation(i - 1, f),
+                walk.local_translation(i - 1, f) - walk.joints[i - 1].offset,
+            ),
+        }
+    });
+    let clip = retarget(&pivot, &JointMap::cmu(), c, &options, "pivot").unwrap();
+    assert_same_clip(&clip, &reference, 1e-3, 1e-3);
+
+    // A root with rotation channels only: the walk in place, its turn and pose kept.
+    let mut joints = walk.joints.clone();
+    joints[0].channels.retain(|c| c.is_rotation());
+    let in_place = encode(joints, walk.frame_count(), walk.frame_time, |i, f| {
+        (
+            walk.local_rotation(i, f),
+            walk.local_translation(i, f) - walk.joints[i].offset,
+        )
+    });
+    let clip = retarget(&in_place, &JointMap::cmu(), c, &options, "in place").unwrap();
+    assert_eq!(clip.frame_count(), reference.frame_count());
+    let travel = clip.poses().last().unwrap().root_position - clip.poses()[0].root_position;
+    assert!(
+        travel.length() < 1e-4,
+        "no translation, no travel: {travel}"
+    );
+    for (a, b) in clip.poses().iter().zip(reference.poses()) {
+        assert!(a.max_rotation_difference(b) < 1e-3);
+    }
+    assert!(ground_height(&clip, c).abs() < 1e-5, "on the ground");
 }
