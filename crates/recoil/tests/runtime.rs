@@ -147,7 +147,8 @@ fn a_repeat_hit_restarts_the_reaction_from_the_current_motion() {
         ..Ball::default()
     };
     stage.throw_at(a, &side).unwrap();
-    let (events, jump) = run(&mut stage, a, 5.0);
+    // Long enough for a fall, a get-up and the walk again.
+    let (events, jump) = run(&mut stage, a, 8.0);
     assert!(
         position(&events, |e| matches!(
             e,
@@ -178,7 +179,7 @@ fn an_opponents_punch_hits_and_the_opponent_idles_after() {
     assert!(stage.actor(o).unwrap().is_striker());
     let mut target_events = Vec::new();
     let mut opponent_hit = false;
-    for _ in 0..(5.0 / FRAME) as usize {
+    for _ in 0..(8.0 / FRAME) as usize {
         stage.step(FRAME).unwrap();
         for e in stage.events() {
             if e.actor == a {
@@ -538,4 +539,33 @@ fn a_ball_that_misses_leaves_the_base_motion_bit_identical() {
     }
     assert_eq!(thrown.stats().hits, 0);
     assert_eq!(thrown.actor(b).unwrap().state(), ActorState::Mocap);
+}
+
+#[test]
+fn a_punch_lands_whenever_it_is_thrown_even_across_the_idle_loop_point() {
+    // The opponent is placed from where the target will be: its playback run on through the
+    // base motion's loop point (an idle loop is 1.5 s: a punch thrown after 0.5 s meets the
+    // target after its loop).
+    for wait_s in [0.5, 1.0, 1.5] {
+        let mut stage = Stage::new(reactor());
+        let a = stage
+            .add_actor(&ActorSpec {
+                base: BaseKind::Idle,
+                ..ActorSpec::default()
+            })
+            .unwrap();
+        for _ in 0..(wait_s / FRAME) as usize {
+            stage.step(FRAME).unwrap();
+        }
+        stage.add_opponent(a, &Opponent::default()).unwrap();
+        let mut landed = false;
+        for _ in 0..(3.0 / FRAME) as usize {
+            stage.step(FRAME).unwrap();
+            landed |= stage
+                .events()
+                .iter()
+                .any(|e| e.actor == a && matches!(e.kind, EventKind::Contact { .. }));
+        }
+        assert!(landed, "a punch thrown after {wait_s} s lands");
+    }
 }

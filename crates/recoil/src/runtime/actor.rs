@@ -94,6 +94,23 @@ impl Playback {
         self.place
             .apply(&reactor.clip(self.motion).sample_frame(self.frame))
     }
+
+    /// What this playback hands over to at its exit, for an actor whose base motion is
+    /// `base`: the exit's motion at its frame, placed where this one is now.
+    pub(crate) fn handed_over(&self, reactor: &Reactor, base: usize) -> Playback {
+        let exit = reactor.exit(self.motion, base);
+        let current = self.pose(reactor);
+        let raw = reactor.clip(exit.to).sample_frame(exit.fm);
+        Playback {
+            motion: exit.to,
+            frame: exit.fm,
+            place: reactor.place(
+                &current,
+                &raw,
+                GroundTransform::between(anchor(&current), anchor(&raw)),
+            ),
+        }
+    }
 }
 
 /// The root's ground-plane position and [`ground_yaw`] of a pose (the alignment's anchor).
@@ -504,17 +521,7 @@ impl Actor {
         }
         if transition.is_none() && play.frame >= reactor.exit_frame(play.motion) {
             let exit = reactor.exit(play.motion, self.base);
-            let current = play.pose(reactor);
-            let raw = reactor.clip(exit.to).sample_frame(exit.fm);
-            let next = Playback {
-                motion: exit.to,
-                frame: exit.fm,
-                place: reactor.place(
-                    &current,
-                    &raw,
-                    GroundTransform::between(anchor(&current), anchor(&raw)),
-                ),
-            };
+            let next = play.handed_over(reactor, self.base);
             transition = Some(Transition {
                 from: Source::Play(play),
                 done: 0.0,

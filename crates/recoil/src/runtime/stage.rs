@@ -121,6 +121,8 @@ pub const PUSH_IMPULSE_RANGE: RangeInclusive<f32> = 0.0..=5_000.0;
 pub const BALL_CAST_STEPS: f32 = 2.0;
 /// A ball below this height has fallen out of the world, m.
 pub const BALL_FLOOR_Y: f32 = -5.0;
+/// Most hand-overs a prediction follows (a base motion's loop point is one per loop).
+const MAX_PREDICTED_HAND_OVERS: usize = 8;
 
 const BALL_KEY: u64 = 1 << 32;
 
@@ -316,14 +318,26 @@ impl Stage {
     }
 
     /// Where actor `i` will be `t` seconds from now if nothing hits it (its current playback
-    /// run on; a simulated actor stays where it is).
+    /// run on, through the hand-overs at the motions' exits — a base motion's loop point
+    /// among them; a simulated actor stays where it is).
     fn predict(&self, i: usize, t: f32) -> Pose {
         let a = &self.actors[i];
+        let r = &self.reactor;
         match a.mode {
             Mode::Kinematic { play, .. } => {
                 let mut p = play;
-                p.frame += t * self.reactor.fps();
-                p.pose(&self.reactor)
+                let mut left = t.max(0.0) * r.fps();
+                for _ in 0..MAX_PREDICTED_HAND_OVERS {
+                    let exit = r.exit_frame(p.motion).max(p.frame);
+                    if p.frame + left < exit {
+                        break;
+                    }
+                    left -= exit - p.frame;
+                    p.frame = exit;
+                    p = p.handed_over(r, a.base);
+                }
+                p.frame += left;
+                p.pose(r)
             }
             Mode::Dynamic { .. } => a.pose,
         }
