@@ -37,24 +37,36 @@ try {
   check(target !== null, 'a character on screen to click');
   if (target) {
     result.clicked = target;
+    const stateNow = async () => (await fetch(new URL('/api/state', url))).json();
+    const before = (await stateNow()).time;
     await page.mouse.click(target.x, target.y);
-    const reacted = async () => {
-      const state = await (await fetch(new URL('/api/state', url))).json();
-      const actor = state.actors.find((a) => a.id === target.actor);
-      return actor && actor.reaction ? actor.reaction : null;
-    };
+    // The clicked actor's reaction — or, where another actor stood in the ball's way, the
+    // reaction of whoever it hit: any decision made after the click.
     let reaction = null;
-    for (let k = 0; k < 40 && !reaction; k++) { await sleep(250); reaction = await reacted(); }
+    for (let k = 0; k < 40 && !reaction; k++) {
+      await sleep(250);
+      const state = await stateNow();
+      const clicked = state.actors.find((a) => a.id === target.actor);
+      if (clicked && clicked.reaction && clicked.reaction.time > before) {
+        reaction = clicked.reaction;
+        result.reacted = 'the clicked actor';
+      } else if (state.last_decision && state.last_decision.reaction.time > before) {
+        reaction = state.last_decision.reaction;
+        result.reacted = `actor ${state.last_decision.actor}, in the ball's way`;
+      }
+    }
     result.reaction = reaction;
-    check(reaction !== null, 'the clicked actor reacts (its reaction in /api/state)');
-    await sleep(1500);
-    // The panel shows the stage's latest decision (another actor's, if something else was hit).
-    const panel = await page.$eval('#decision', (e) => e.textContent);
-    const state = await (await fetch(new URL('/api/state', url))).json();
-    result.panel = panel;
-    const latest = state.last_decision;
-    check(latest !== null && panel.includes(`actor ${latest.actor}: ${latest.reaction.entry}`), 'the latest decision shows in the panel');
-    await sleep(500);
+    check(reaction !== null, 'a click makes a reaction (in /api/state)');
+    // The panel shows the stage's latest decision (within its refresh, a second).
+    let shown = false;
+    for (let k = 0; k < 16 && !shown; k++) {
+      await sleep(250);
+      const panel = await page.$eval('#decision', (e) => e.textContent);
+      const latest = (await stateNow()).last_decision;
+      result.panel = panel;
+      shown = latest !== null && panel.includes(`actor ${latest.actor}: ${latest.reaction.entry}`);
+    }
+    check(shown, 'the latest decision shows in the panel');
   }
   // A crowd of 20 (through the page's button): the frame rate drawn, measured in the page.
   await page.$eval('#crowdn', (e) => { e.value = '20'; });
