@@ -166,8 +166,15 @@ enum Command {
         /// Also run the exhaustive search at every decision, to show the regret (slower hits).
         #[arg(long)]
         regret: bool,
+        /// Do not serve: tick SECONDS of stage time as fast as possible with one stream open
+        /// (a ball every 0.5 s) and report what streaming costs beside stepping.
+        #[arg(long, value_name = "SECONDS")]
+        measure: Option<f64>,
         #[command(flatten)]
         choice: ChoiceArgs,
+        /// Machine-readable output (with --measure).
+        #[arg(long)]
+        json: bool,
     },
     /// The full response to an impact; takes `recoil simulate`'s scenario flags.
     Respond {
@@ -596,7 +603,9 @@ fn run(cli: Cli) -> Result<()> {
             port,
             actors,
             regret,
+            measure,
             choice,
+            json,
         } => view::cmd_view(
             &library,
             choice.choice(&library)?.selector(),
@@ -604,6 +613,8 @@ fn run(cli: Cli) -> Result<()> {
                 port,
                 actors,
                 regret,
+                measure,
+                json,
             },
         ),
         Command::Demo { out, choice, json } => {

@@ -296,3 +296,30 @@ fn headless_chromium_draws_the_page_and_a_click_makes_a_reaction() {
     assert!(out.join("viewer.png").exists());
     eprintln!("browser check: {result}");
 }
+
+#[test]
+fn measure_reports_what_streaming_costs_beside_stepping() {
+    let out = Command::new(env!("CARGO_BIN_EXE_recoil"))
+        .args(["view", "--measure", "1", "--actors", "3", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["actors"], 3);
+    assert_eq!(v["ticks"], 60);
+    let (step, stream) = (
+        v["step_ms_mean"].as_f64().unwrap(),
+        v["stream_ms_mean"].as_f64().unwrap(),
+    );
+    assert!(step > 0.0 && stream > 0.0, "{v}");
+    let bad = Command::new(env!("CARGO_BIN_EXE_recoil"))
+        .args(["view", "--measure=-1"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--measure"));
+}

@@ -228,20 +228,22 @@ impl Live {
 
     /// One tick: `wall_dt` seconds of real time (scaled by the slow-motion factor) stepped,
     /// the events read, walkers kept in the arena, the frame sent to the streams.
-    pub fn tick(&mut self, wall_dt: f64) -> Result<(), RuntimeError> {
+    /// Returns what this tick cost: the stage step and the frame's serialisation and send, ms.
+    pub fn tick(&mut self, wall_dt: f64) -> Result<(f64, f64), RuntimeError> {
+        let mut step = 0.0;
         if !self.paused && wall_dt * self.speed as f64 >= MIN_STEP_S {
             let start = Instant::now();
             self.stage.step((wall_dt * self.speed as f64) as f32)?;
-            let ms = start.elapsed().as_secs_f64() * 1e3;
-            self.step_ms += (ms - self.step_ms) * COST_SMOOTHING;
+            step = start.elapsed().as_secs_f64() * 1e3;
+            self.step_ms += (step - self.step_ms) * COST_SMOOTHING;
             self.read_events();
             self.keep_in_arena()?;
         }
         let start = Instant::now();
         self.stream();
-        let ms = start.elapsed().as_secs_f64() * 1e3;
-        self.stream_ms += (ms - self.stream_ms) * COST_SMOOTHING;
-        Ok(())
+        let stream = start.elapsed().as_secs_f64() * 1e3;
+        self.stream_ms += (stream - self.stream_ms) * COST_SMOOTHING;
+        Ok((step, stream))
     }
 
     fn read_events(&mut self) {
@@ -500,6 +502,43 @@ fn write_frame(out: &mut String, bytes: &mut Vec<u8>, live: &Live) {
         live.last.as_ref().map_or(-1.0, |(_, r)| r.time)
     );
 }
+
+/// What streaming costs beside stepping: `live` ticked `seconds` of stage time at [`TICK_S`]
+/// as fast as the machine allows, one stream open (drained as a page would), a ball thrown
+/// every [`MEASURE_THROW_EVERY`] ticks at the actors in turn from azimuths stepping round.
+/// Returns (ticks, mean step ms, mean stream ms).
+pub fn measure(live: &mut Live, seconds: f64) -> Result<(usize, f64, f64), RuntimeError> {
+    let stream = live
+        .subscribe()
+        .expect("a fresh stage has room for a stream");
+    let ticks = (seconds / TICK_S).round() as usize;
+    let (mut step, mut send) = (0.0, 0.0);
+    for k in 0..ticks {
+        if k % MEASURE_THROW_EVERY == 0 {
+            let ids: Vec<ActorId> = live.stage.actors().iter().map(|a| a.id()).collect();
+            if !ids.is_empty() {
+                let ball = Ball {
+                    launch_azimuth: ((k / MEASURE_THROW_EVERY) as f32 * 67.0) % 360.0 - 180.0,
+                    ..Ball::default()
+                };
+                // A cap reached (balls in flight) skips a throw; the measure goes on.
+                let _ = live.apply(Command::Throw {
+                    actor: ids[(k / MEASURE_THROW_EVERY) % ids.len()].0,
+                    ball,
+                });
+            }
+        }
+        let (a, b) = live.tick(TICK_S)?;
+        step += a;
+        send += b;
+        while stream.try_recv().is_ok() {}
+    }
+    let n = ticks.max(1) as f64;
+    Ok((ticks, step / n, send / n))
+}
+
+/// Ticks between the throws of [`measure`] (half a second).
+pub const MEASURE_THROW_EVERY: usize = 30;
 
 /// Runs `live` in real time on this thread, for good: one tick per [`TICK_S`].
 pub fn run(live: &Mutex<Live>) -> ! {

@@ -50,6 +50,10 @@ pub struct ViewArgs {
     pub actors: usize,
     /// Run the exhaustive search beside every decision, for the regret in the panel.
     pub regret: bool,
+    /// Instead of serving: tick this many seconds of stage time as fast as possible with one
+    /// stream open and report what streaming costs beside stepping.
+    pub measure: Option<f64>,
+    pub json: bool,
 }
 
 /// Serves the viewer until the process is stopped. The first stdout line is
@@ -74,6 +78,25 @@ pub fn cmd_view(
     let walk = library.clip("walk", false)?;
     let model = recoil::motion::gltf::clips_gltf(&library.character, &[&walk])?.to_glb()?;
     let reactor = Arc::new(Reactor::new(library.clone(), selector, config)?);
+    if let Some(seconds) = args.measure {
+        if !(seconds.is_finite() && seconds > 0.0 && seconds <= 600.0) {
+            anyhow::bail!("--measure {seconds} is not 0 to 600 seconds");
+        }
+        let mut live = Live::new(reactor, args.actors)?;
+        let (ticks, step, stream) = live::measure(&mut live, seconds)?;
+        let share = if step > 0.0 { stream / step } else { 0.0 };
+        return crate::report(
+            args.json,
+            json!({"actors": args.actors, "ticks": ticks, "step_ms_mean": step, "stream_ms_mean": stream, "stream_share_of_step": share}),
+            || {
+                format!(
+                    "{} actors, {ticks} ticks: step {step:.3} ms, stream {stream:.3} ms per tick ({:.1} % of the step)",
+                    args.actors,
+                    share * 100.0
+                )
+            },
+        );
+    }
     let live = Arc::new(Mutex::new(Live::new(reactor, args.actors)?));
     let server = Server::http(("127.0.0.1", args.port))
         .map_err(|e| anyhow::anyhow!("cannot listen on 127.0.0.1:{}: {e}", args.port))?;
