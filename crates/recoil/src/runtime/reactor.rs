@@ -109,8 +109,11 @@ pub const DEFAULT_MAX_TURN_RATE: f32 = 540.0 * std::f32::consts::PI / 180.0;
 pub const DEFAULT_MAX_SIMULATED_TURN_RATE: f32 = 720.0 * std::f32::consts::PI / 180.0;
 /// Default [`ReactorConfig::free_hit_s`], s.
 pub const DEFAULT_FREE_HIT_S: f32 = 0.1;
-/// Default [`ReactorConfig::join_lead_s`], s.
-pub const DEFAULT_JOIN_LEAD_S: f32 = 0.1;
+/// Default [`ReactorConfig::join_lead_s`], s: none — joined at its onset, a clip moves at
+/// once. Measured with `recoil quality` side by side: a 0.1 s lead played as a late start,
+/// and the pelvis' share of hits moved along the push went 87.8 % → 93.9 % (default set) and
+/// 78.0 % → 81.3 % (160 hits, seed 1) without it, nothing else worse.
+pub const DEFAULT_JOIN_LEAD_S: f32 = 0.0;
 /// Default [`ReactorConfig::min_tail_s`], s.
 pub const DEFAULT_MIN_TAIL_S: f32 = 0.8;
 
