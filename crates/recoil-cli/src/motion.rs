@@ -30,8 +30,6 @@ pub(crate) struct Imported {
     pub(crate) map: String,
     /// How faithfully the retarget followed the source (none for recoil's own skeleton).
     pub(crate) check: Option<recoil::motion::retarget::RetargetCheck>,
-    /// The source's axes as read (none for recoil's own skeleton).
-    pub(crate) axes: Option<recoil::motion::retarget::SourceAxes>,
 }
 
 /// `file` retargeted onto `character` (without `--map`: through the built-in map that fits
@@ -77,16 +75,13 @@ pub(crate) fn import_file(
     if args.map.is_none() && used != "character" {
         eprintln!("recoil: no --map given: the built-in '{used}' map fits");
     }
-    let (check, axes) = match &map {
-        Some(m) => (
-            Some(recoil::motion::retarget::check_retarget(
-                &bvh, m, character, &options, &clip,
-            )?),
-            Some(recoil::motion::retarget::source_axes(&bvh, m, args.scale)?),
-        ),
-        None => (None, None),
+    let check = match &map {
+        Some(m) => Some(recoil::motion::retarget::check_retarget(
+            &bvh, m, character, &options, &clip,
+        )?),
+        None => None,
     };
-    if let Some(a) = &axes
+    if let Some(a) = check.as_ref().map(|c| &c.axes)
         && a.from == recoil::motion::retarget::AxesFrom::Motion
     {
         eprintln!(
@@ -99,7 +94,6 @@ pub(crate) fn import_file(
         warnings,
         map: used,
         check,
-        axes,
     })
 }
 
@@ -127,7 +121,6 @@ pub(crate) fn cmd_import(
         warnings,
         map,
         check,
-        axes,
     } = import_file(character, file, args)?;
     crate::write_motion(out, &clip, character)?;
     let value = json!({
@@ -137,7 +130,7 @@ pub(crate) fn cmd_import(
         "clip": clip_json(&clip),
         "warnings": warnings,
         "check": check,
-        "axes": axes,
+        "axes": check.as_ref().map(|c| &c.axes),
     });
     report(json, value, || {
         let mut line = format!(

@@ -97,6 +97,8 @@ pub struct Live {
     pub step_ms: f64,
     pub stream_ms: f64,
     streams: Vec<SyncSender<Arc<str>>>,
+    /// The library's entry names (the decisions' `entry`), once.
+    entry_names: Vec<String>,
     /// Reused text of the frame being streamed, and its bodies' bytes.
     frame: String,
     bytes: Vec<u8>,
@@ -118,6 +120,7 @@ impl Live {
     /// A stage with `actors` actors, walkers and idlers alternating, on a grid.
     pub fn new(reactor: Arc<Reactor>, actors: usize) -> Result<Live, RuntimeError> {
         let mut live = Live {
+            entry_names: reactor.library.entry_names(),
             stage: Stage::new(reactor),
             paused: false,
             speed: 1.0,
@@ -247,9 +250,10 @@ impl Live {
     }
 
     fn read_events(&mut self) {
-        let names = self.stage.reactor().library.entry_names();
         let now = self.stage.time();
-        for e in self.stage.events().to_vec() {
+        for k in 0..self.stage.events().len() {
+            let e = self.stage.events()[k];
+            let names = &self.entry_names;
             match e.kind {
                 EventKind::Contact { .. } => {
                     // A new response: its timeline starts at the contact.

@@ -741,10 +741,10 @@ fn motion_axes(
     bvh: &Bvh,
     source: &[Option<usize>; BODY_COUNT],
 ) -> Result<(Vec3, Vec3), RetargetError> {
-    let frames = ((bvh.frame_count() as f32 * STANDING_SHARE).ceil() as usize)
-        .clamp(1, bvh.frame_count().max(1));
+    let n = bvh.frame_count();
+    let frames = ((n as f32 * STANDING_SHARE).ceil() as usize).max(1).min(n);
     let (mut left, mut up) = (Vec3::ZERO, Vec3::ZERO);
-    for frame in 0..frames.min(bvh.frame_count()) {
+    for frame in 0..frames {
         let (_, pos) = bvh.world_transforms(frame);
         let (l, u) = standing_axes(source, &pos)?;
         left += l;
@@ -874,7 +874,8 @@ fn rest_corrections(rig: &Rig, bvh: &Bvh, character: &Character) -> [Quat; BODY_
             let (a, b) = (rig.source[l.index()]?, rig.source[r.index()]?);
             Some((
                 f * (rig.local(j, a) - rig.local(j, b)),
-                character_across(character, l, r),
+                // Both joints hang off this body, and the rest pose turns nothing.
+                character.joint_offsets[l.index()] - character.joint_offsets[r.index()],
             ))
         };
         corrections[i] = match (b, across.and_then(rest_left)) {
@@ -910,13 +911,6 @@ fn rest_corrections(rig: &Rig, bvh: &Bvh, character: &Character) -> [Quat; BODY_
         };
     }
     corrections
-}
-
-/// The character's rest vector from joint `r` to joint `l` (world: the rest pose turns no
-/// body).
-fn character_across(character: &Character, l: Body, r: Body) -> Vec3 {
-    let rest = crate::motion::forward_kinematics(character, &character.rest_pose());
-    rest[l.index()].position - rest[r.index()].position
 }
 
 /// The rotation taking the frame (up `from_up`, left `from_left` made orthogonal) onto the
@@ -1026,6 +1020,8 @@ pub struct RetargetCheck {
     /// Pearson correlation of the root's height over the clip, source against result; `None`
     /// when either barely moves (a standing clip).
     pub root_height_correlation: Option<f32>,
+    /// The source's axes as read.
+    pub axes: SourceAxes,
 }
 
 /// One bone of a [`RetargetCheck`], degrees.
@@ -1094,6 +1090,7 @@ pub fn check_retarget(
     Ok(RetargetCheck {
         bones,
         root_height_correlation: correlation(&src_h, &out_h),
+        axes: rig.axes(),
     })
 }
 

@@ -170,17 +170,14 @@ pub fn render_gif(
         .par_iter()
         .enumerate()
         .map(|(k, panel)| {
-            let framing = still.as_ref().map_or_else(
-                || {
-                    let span = &roots[k.saturating_sub(window)..(k + window + 1).min(count)];
-                    Framing {
-                        centre: span.iter().sum::<Vec3>() / span.len() as f32,
-                        pixels_per_metre: options.min_pixels_per_metre,
-                        grid_half_extent: FOLLOW_GRID_HALF_EXTENT,
-                    }
-                },
-                |f| Framing { ..*f },
-            );
+            let framing = still.unwrap_or_else(|| {
+                let span = &roots[k.saturating_sub(window)..(k + window + 1).min(count)];
+                Framing {
+                    centre: span.iter().sum::<Vec3>() / span.len() as f32,
+                    pixels_per_metre: options.min_pixels_per_metre,
+                    grid_half_extent: FOLLOW_GRID_HALF_EXTENT,
+                }
+            });
             let cell = draw_cell(character, panel, &view, &framing, o, &font)?;
             let mut picture = Pixmap::new(width, height).ok_or(RenderError::Size(width, height))?;
             picture.fill(background());

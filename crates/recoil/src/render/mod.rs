@@ -234,6 +234,7 @@ impl View {
 }
 
 /// Where a camera looks and how much it shows.
+#[derive(Clone, Copy)]
 struct Framing {
     /// The ground point drawn at the bottom centre of the panel (above the label band).
     centre: Vec3,
