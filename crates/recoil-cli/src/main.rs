@@ -312,9 +312,11 @@ enum Command {
         /// Hits (throws and pushes) per actor per second.
         #[arg(long, default_value_t = recoil::training::crowd::DEFAULT_HIT_RATE)]
         hit_rate: f32,
-        /// Worker threads (decisions due in the same step run in parallel).
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
+        /// Worker threads [default: the machine's cores]. The live world's step runs beside
+        /// the look-ahead worlds, and decisions due in the same step run in parallel; the
+        /// results are the same for any number.
+        #[arg(long)]
+        threads: Option<usize>,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,

@@ -12,7 +12,7 @@ const MAX_CROWD: usize = 100_000;
 pub fn cmd_crowd(
     library: &Library,
     config: &CrowdConfig,
-    threads: usize,
+    threads: Option<usize>,
     json: bool,
 ) -> Result<()> {
     if config.actors == 0 || config.actors > MAX_CROWD {
@@ -30,6 +30,9 @@ pub fn cmd_crowd(
             config.hit_rate
         );
     }
+    let threads = threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
     if threads == 0 || threads > 256 {
         bail!("--threads {threads} is out of range (1 to 256)");
     }

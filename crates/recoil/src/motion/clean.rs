@@ -48,7 +48,12 @@ impl Default for CleanConfig {
             contact_window_s: DEFAULT_CONTACT_WINDOW_S,
             max_turn: DEFAULT_MAX_TURN,
             smooth_passes: DEFAULT_SMOOTH_PASSES,
-            foot_lock: Some(FootLockConfig::default()),
+            // A clip's locks hold at any hip height: its lying feet are the capture's own (and
+            // the shipped model was trained on the library cleaned so).
+            foot_lock: Some(FootLockConfig {
+                min_hip_height: None,
+                ..FootLockConfig::default()
+            }),
         }
     }
 }

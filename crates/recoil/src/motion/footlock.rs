@@ -33,6 +33,10 @@ pub struct FootLockConfig {
     /// A lock lets go (the foot steps) when holding it would need the leg longer than this
     /// share of its length: beyond, the foot would be dragged.
     pub max_stretch: f32,
+    /// A lock holds only while the hip is at least this share of the leg's length above the
+    /// held ankle: the feet of a kneeling, sitting or lying body are not what it stands on,
+    /// and a leg swung to reach them from there flips about the hip. None: at any height.
+    pub min_hip_height: Option<f32>,
 }
 
 /// Default [`FootLockConfig::plant_height`], m.
@@ -47,6 +51,10 @@ pub const DEFAULT_STEP_HEIGHT: f32 = 0.08;
 pub const DEFAULT_FULL_STEP: f32 = 0.2;
 /// Default [`FootLockConfig::max_stretch`].
 pub const DEFAULT_MAX_STRETCH: f32 = 1.0;
+/// Default [`FootLockConfig::min_hip_height`]. Found in the crowd (100 actors, seed 7): a
+/// walker blending into a fall had its knee thrown 0.9 m between two frames by a lock held
+/// with the hip beside the foot.
+pub const DEFAULT_MIN_HIP_HEIGHT: f32 = 0.5;
 
 impl Default for FootLockConfig {
     fn default() -> Self {
@@ -57,6 +65,7 @@ impl Default for FootLockConfig {
             step_height: DEFAULT_STEP_HEIGHT,
             full_step: DEFAULT_FULL_STEP,
             max_stretch: DEFAULT_MAX_STRETCH,
+            min_hip_height: Some(DEFAULT_MIN_HIP_HEIGHT),
         }
     }
 }
@@ -161,6 +170,11 @@ impl FootLocker {
             let length = character.joint_offsets[leg.shin.index()].length()
                 + character.joint_offsets[leg.foot.index()].length();
             let stretch = config.max_stretch * length;
+            let standing = |held: Vec3| {
+                config
+                    .min_hip_height
+                    .is_none_or(|share| hip.y - held.y >= share * length)
+            };
             let shape = &character.shapes[leg.foot.index()];
             let low = shape.lowest_point(t.position, t.rotation);
             let planted = low <= config.plant_height;
@@ -180,7 +194,10 @@ impl FootLocker {
                     rotation: t.rotation,
                 });
                 let held = lock.ankle(pivot, t.rotation, ankle.y);
-                if held.distance(ankle) <= config.max_offset && hip.distance(held) <= stretch {
+                if held.distance(ankle) <= config.max_offset
+                    && hip.distance(held) <= stretch
+                    && standing(held)
+                {
                     target = Some(held);
                 } else {
                     foot.locked = None;
@@ -336,5 +353,45 @@ mod tests {
             assert_eq!(pose, before);
         }
         assert!(!locker.is_active());
+    }
+
+    /// A body crouching down onto its planted feet: once the hip comes down near the held
+    /// ankles the locks let go (the feet follow the motion again), instead of swinging the
+    /// legs about the hips to hold them.
+    #[test]
+    fn a_lock_lets_go_when_the_hip_comes_down_to_the_foot() {
+        let lib = Library::embedded().unwrap();
+        let c = &lib.character;
+        let idle = lib.base(crate::library::BaseKind::Idle).unwrap();
+        let stand = idle.clip.poses()[0];
+        let planted = forward_kinematics(c, &stand);
+        let config = FootLockConfig::default();
+        let share = config.min_hip_height.unwrap();
+        let leg = LEGS[0];
+        let length =
+            c.joint_offsets[leg.shin.index()].length() + c.joint_offsets[leg.foot.index()].length();
+        let mut locker = FootLocker::default();
+        let (mut held_high, mut held_low) = (true, false);
+        for f in 0..=40 {
+            // The motion: the hip sinks 1.5 cm a frame, the feet kept where they stand.
+            let mut pose = stand;
+            pose.root_position.y -= 0.015 * f as f32;
+            for l in LEGS {
+                let t = planted[l.foot.index()];
+                solve_leg(c, &mut pose, l, t.position, t.rotation);
+            }
+            let hip = forward_kinematics(c, &pose)[leg.thigh.index()].position.y;
+            locker.apply(c, &mut pose, 1.0 / 30.0, &config);
+            assert!(pose.is_finite());
+            let drop = hip - planted[leg.foot.index()].position.y;
+            let locked = locker.feet[0].locked.is_some();
+            if drop > share * length + 0.02 {
+                held_high &= locked;
+            } else if drop < share * length - 0.02 {
+                held_low |= locked;
+            }
+        }
+        assert!(held_high, "a lock let go with the hip high above the foot");
+        assert!(!held_low, "a lock held with the hip down at the foot");
     }
 }

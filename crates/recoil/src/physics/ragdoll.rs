@@ -157,6 +157,13 @@ pub struct PhysicsConfig {
     pub internal_pgs_iterations: usize,
     /// Warm-start joint impulses from the previous step (rapier's `warmstart_joints`).
     pub warmstart_joints: bool,
+    /// Extra solver substeps for a character's bodies (and whatever touches them) just after a
+    /// hit (rapier's per-body `additional_solver_iterations`): a heavy ball against a light
+    /// limb is a large mass ratio, and two substeps let the joints carry the blow instead of
+    /// flinging the limb.
+    pub impact_substeps: usize,
+    /// How long after a contact the [`PhysicsConfig::impact_substeps`] last, s.
+    pub impact_substeps_s: f32,
 }
 
 /// Default physics rate, Hz.
@@ -173,6 +180,14 @@ pub const DEFAULT_BODY_RESTITUTION: f32 = 0.1;
 /// simulated second): 4×1 inner 3.1 cm, 9.0 ms; 1×8 2.1 cm, 6.3 ms; 2×4 1.3 cm, 7.6 ms (chosen:
 /// the margin to the 3 cm explosion bound matters more than the last millisecond).
 pub const DEFAULT_SOLVER_ITERATIONS: usize = 2;
+/// Default [`PhysicsConfig::impact_substeps`]. Found in the crowd (100 actors, seed 7): a
+/// 13 kg ball squeezed between a recovering walker's foot and the floor flung the foot at
+/// 37 m/s the step the walker went limp; with +1 substep it moved at 8 m/s, with +2 at 5 m/s.
+/// `recoil quality --scenarios 160 --seed 1` side by side: +2 raised self-penetration p95
+/// 3.0 → 4.4 cm, +1 kept it (2.9 cm); one extra costs ≈ 9 % of a whole response.
+pub const DEFAULT_IMPACT_SUBSTEPS: usize = 1;
+/// Default [`PhysicsConfig::impact_substeps_s`], s: a ball's contact lasts a few steps.
+pub const DEFAULT_IMPACT_SUBSTEPS_S: f32 = 0.1;
 /// Default inner PGS iterations (see [`DEFAULT_SOLVER_ITERATIONS`]).
 pub const DEFAULT_INTERNAL_PGS_ITERATIONS: usize = 4;
 
@@ -188,6 +203,8 @@ impl Default for PhysicsConfig {
             solver_iterations: DEFAULT_SOLVER_ITERATIONS,
             internal_pgs_iterations: DEFAULT_INTERNAL_PGS_ITERATIONS,
             warmstart_joints: false,
+            impact_substeps: DEFAULT_IMPACT_SUBSTEPS,
+            impact_substeps_s: DEFAULT_IMPACT_SUBSTEPS_S,
         }
     }
 }
@@ -337,6 +354,15 @@ impl World {
 }
 
 impl PhysicsConfig {
+    /// The extra solver substeps of a character `since_contact` s after a hit.
+    pub fn impact_substeps_at(&self, since_contact: f32) -> usize {
+        if since_contact <= self.impact_substeps_s {
+            self.impact_substeps
+        } else {
+            0
+        }
+    }
+
     /// Rapier's integration parameters for these settings.
     pub fn integration_parameters(&self) -> IntegrationParameters {
         IntegrationParameters {
@@ -458,11 +484,19 @@ impl Ragdoll {
         }
     }
 
+    /// Gives every body `extra` solver substeps (see [`PhysicsConfig::impact_substeps`]).
+    pub fn set_extra_substeps(&self, state: &mut WorldState, extra: usize) {
+        for h in &self.bodies {
+            state.bodies[*h].set_additional_solver_iterations(extra);
+        }
+    }
+
     /// Makes every body kinematic (position-based) and puts it at `transforms` at rest: a
     /// teleport, so the jump from where the simulation left a body to where the motion wants
     /// it is not one step's huge velocity pushing whatever it touches.
     pub fn make_kinematic(&self, state: &mut WorldState, transforms: &[BodyTransform; BODY_COUNT]) {
         self.enable_joints(state, false);
+        self.set_extra_substeps(state, 0);
         for (h, t) in self.bodies.iter().zip(transforms) {
             let body = &mut state.bodies[*h];
             body.set_body_type(RigidBodyType::KinematicPositionBased, true);

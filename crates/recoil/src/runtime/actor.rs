@@ -411,6 +411,13 @@ impl Actor {
     ) {
         let fps = reactor.fps();
         let end = now + dt as f64;
+        if let Mode::Dynamic { contact, .. } = self.mode {
+            let extra = reactor
+                .config
+                .physics
+                .impact_substeps_at((now - contact) as f32);
+            self.ragdoll.set_extra_substeps(state, extra);
+        }
         let emit = |events: &mut Vec<Event>, kind| {
             events.push(Event {
                 actor: self.id,

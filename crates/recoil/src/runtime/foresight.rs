@@ -93,6 +93,7 @@ impl Foresight {
         let pose = crate::physics::ragdoll::pose_from_transforms(transforms);
         let ragdoll = insert_ragdoll(&mut state, c, &pose, physics, 0);
         ragdoll.make_dynamic(&mut state, transforms, velocities);
+        ragdoll.set_extra_substeps(&mut state, physics.impact_substeps_at(0.0));
         reactor
             .pass1_controller()
             .drive(&mut state, &ragdoll, held, None);
@@ -158,6 +159,16 @@ impl Foresight {
         for _ in 0..steps {
             if self.is_done() {
                 return;
+            }
+            let since = self.steps as f32 * dt;
+            let extra = reactor.config.foresight_physics.impact_substeps_at(since);
+            if extra
+                != reactor
+                    .config
+                    .foresight_physics
+                    .impact_substeps_at(since - dt)
+            {
+                self.ragdoll.set_extra_substeps(&mut self.state, extra);
             }
             if let Some((ragdoll, play)) = &self.striker {
                 let mut p = *play;

@@ -572,16 +572,24 @@ impl Stage {
             a.start_foresight(&r, &self.state);
             a.before_step(&r, &mut self.state, now, dt, &mut self.events);
         }
-        step_state(
-            &mut self.pipeline,
-            &self.params,
-            r.config.physics.gravity,
-            &mut self.state,
-        );
+        let (pipeline, params, state) = (&mut self.pipeline, &self.params, &mut self.state);
+        let gravity = r.config.physics.gravity;
+        let running = self
+            .actors
+            .iter()
+            .filter(|a| a.foresight.as_ref().is_some_and(|f| !f.is_done()))
+            .count();
+        if running == 0 {
+            step_state(pipeline, params, gravity, state);
+        } else {
+            rayon::join(
+                || step_state(pipeline, params, gravity, state),
+                || advance_foresights(&r, &mut self.actors, running),
+            );
+        }
         let end = now + dt as f64;
         self.time = end;
         self.stats.steps += 1;
-        self.advance_foresights();
         self.due.clear();
         for (i, a) in self.actors.iter_mut().enumerate() {
             if a.after_step(&r, &self.state, self.ground, end, dt) {
@@ -605,30 +613,6 @@ impl Stage {
         });
         self.stats.balls_removed += removed;
         self.count(events_before);
-    }
-
-    /// Every running look-ahead simulation takes its few private steps; they are independent
-    /// of one another, so they run in parallel (rayon) with the same results on any number of
-    /// threads.
-    fn advance_foresights(&mut self) {
-        use rayon::prelude::*;
-        let r = &*self.reactor;
-        let steps = r.config.foresight_steps_per_step;
-        let running = self
-            .actors
-            .iter()
-            .filter(|a| a.foresight.as_ref().is_some_and(|f| !f.is_done()))
-            .count();
-        let advance = |a: &mut Actor| {
-            if let Some(f) = &mut a.foresight {
-                f.advance(r, steps);
-            }
-        };
-        if running > 1 {
-            self.actors.par_iter_mut().for_each(advance);
-        } else {
-            self.actors.iter_mut().for_each(advance);
-        }
     }
 
     /// The decisions due this step (in parallel when several are due, as above).
@@ -938,5 +922,24 @@ fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
         && now - *t < cooldown
     {
         *t = now;
+    }
+}
+
+/// Every running look-ahead simulation (`running` of them) takes its few private steps. They
+/// are independent of one another and of the live world, so they run in parallel (rayon) —
+/// with the live world's step and with each other — with the same results on any number of
+/// threads.
+fn advance_foresights(r: &Reactor, actors: &mut [Actor], running: usize) {
+    use rayon::prelude::*;
+    let steps = r.config.foresight_steps_per_step;
+    let advance = |a: &mut Actor| {
+        if let Some(f) = &mut a.foresight {
+            f.advance(r, steps);
+        }
+    };
+    if running > 1 {
+        actors.par_iter_mut().for_each(advance);
+    } else {
+        actors.iter_mut().for_each(advance);
     }
 }
