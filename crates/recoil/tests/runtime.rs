@@ -5,7 +5,8 @@ use glam::Vec3;
 use recoil::library::BaseKind;
 use recoil::physics::{Ball, Opponent};
 use recoil::runtime::{
-    ActorId, ActorSpec, ActorState, EventKind, Reactor, RuntimeError, Stage, Throw,
+    ActorId, ActorSpec, ActorState, DefaultSelector, EventKind, Reactor, ReactorConfig,
+    RuntimeError, Stage, Throw,
 };
 use recoil::{Body, Library};
 use std::sync::{Arc, OnceLock};
@@ -216,7 +217,12 @@ fn an_opponents_punch_hits_and_the_opponent_idles_after() {
 
 /// A small busy stage: three actors, balls and a push at fixed frames.
 fn busy_stage() -> (Stage, Vec<ActorId>) {
-    let mut stage = Stage::new(reactor());
+    busy_stage_on(reactor())
+}
+
+/// [`busy_stage`] on `reactor`.
+fn busy_stage_on(reactor: Arc<Reactor>) -> (Stage, Vec<ActorId>) {
+    let mut stage = Stage::new(reactor);
     let ids: Vec<ActorId> = (0..3)
         .map(|k| {
             stage
@@ -263,6 +269,48 @@ fn busy_frame(stage: &mut Stage, ids: &[ActorId], frame: usize) -> u64 {
     }
     stage.step(FRAME).unwrap();
     stage.pose_hash()
+}
+
+/// Joint limits handed to the solver only near their bounds (the default) give the same bits
+/// as every limit solved every step — through hard hits and falls, where limbs reach their
+/// bounds: the limits left out could only push nothing.
+#[test]
+fn limits_solved_only_near_their_bounds_change_nothing() {
+    let mut config = ReactorConfig::default();
+    config.physics.limit_margin = None;
+    config.foresight_physics.limit_margin = None;
+    let library = Library::embedded().unwrap();
+    let selector = Box::new(DefaultSelector::new(1).unwrap());
+    let every = Arc::new(Reactor::new(library, selector, config).unwrap());
+    let run = |reactor: Arc<Reactor>| {
+        let (mut stage, ids) = busy_stage_on(reactor);
+        let mut hashes = Vec::new();
+        for f in 0..240 {
+            if f % 40 == 3 {
+                for (k, &id) in ids.iter().enumerate() {
+                    let ball = Ball {
+                        mass: 12.0,
+                        speed: 11.0,
+                        launch_azimuth: ((f * 7 + k * 120) % 360) as f32 - 180.0,
+                        ..Ball::default()
+                    };
+                    stage.throw_at(id, &ball).unwrap();
+                }
+            }
+            stage.step(FRAME).unwrap();
+            hashes.push(stage.pose_hash());
+        }
+        (hashes, *stage.stats())
+    };
+    let (near, stats) = run(reactor());
+    let (all, _) = run(every);
+    for (f, (a, b)) in near.iter().zip(&all).enumerate() {
+        assert_eq!(a, b, "frame {f}");
+    }
+    assert!(
+        stats.hits >= 9 && stats.got_up + stats.decisions >= 6,
+        "{stats:?}"
+    );
 }
 
 #[test]

@@ -164,6 +164,11 @@ pub struct PhysicsConfig {
     pub impact_substeps: usize,
     /// How long after a contact the [`PhysicsConfig::impact_substeps`] last, s.
     pub impact_substeps_s: f32,
+    /// A joint's angular limit is handed to the solver only while the joint is within this
+    /// of it (radians; plus twice what its relative angular velocity turns it in one step):
+    /// a limit away from its bound is a row that can only push nothing, and a third of the
+    /// joint rows (see [`Ragdoll::update_limits`]). None: every limit, every step.
+    pub limit_margin: Option<f32>,
 }
 
 /// Default physics rate, Hz.
@@ -188,6 +193,12 @@ pub const DEFAULT_SOLVER_ITERATIONS: usize = 2;
 pub const DEFAULT_IMPACT_SUBSTEPS: usize = 1;
 /// Default [`PhysicsConfig::impact_substeps_s`], s: a ball's contact lasts a few steps.
 pub const DEFAULT_IMPACT_SUBSTEPS_S: f32 = 0.1;
+/// Default [`PhysicsConfig::limit_margin`], radians (34°). Measured side by side with every
+/// limit solved: the same bits in every run compared (`recoil crowd`, 100 actors, 10 s, seeds
+/// 7 and 10; `recoil quality`'s 64 responses; `recoil stress --impacts 300`) and ≈ 10 % less
+/// physics (stress: 11.4 → 10.3 ms per simulated second); at 0.35 rad a crowd run parted from
+/// it after 8.5 s (a joint reached a bound it had not been given).
+pub const DEFAULT_LIMIT_MARGIN: f32 = 0.6;
 /// Default inner PGS iterations (see [`DEFAULT_SOLVER_ITERATIONS`]).
 pub const DEFAULT_INTERNAL_PGS_ITERATIONS: usize = 4;
 
@@ -205,6 +216,7 @@ impl Default for PhysicsConfig {
             warmstart_joints: false,
             impact_substeps: DEFAULT_IMPACT_SUBSTEPS,
             impact_substeps_s: DEFAULT_IMPACT_SUBSTEPS_S,
+            limit_margin: Some(DEFAULT_LIMIT_MARGIN),
         }
     }
 }
@@ -481,6 +493,67 @@ impl Ragdoll {
             body.set_position(pose3(t.position, t.rotation), true);
             body.set_linvel(v.linear, true);
             body.set_angvel(v.angular, true);
+        }
+    }
+
+    /// Hands each joint's angular limits to the solver only where the joint may reach them
+    /// within the next step of `dt` s: within `margin` (radians) of a bound, plus twice what the
+    /// joint's relative angular velocity turns it in a step (see
+    /// [`PhysicsConfig::limit_margin`]). The angle is rapier's: 2·atan2 of the relative
+    /// rotation's component along the axis over its real part. Joints change only where a
+    /// limit comes or goes.
+    pub fn update_limits(
+        &self,
+        state: &mut WorldState,
+        character: &Character,
+        dt: f32,
+        margin: f32,
+    ) {
+        const AXES: [(JointAxis, JointAxesMask); 3] = [
+            (JointAxis::AngX, JointAxesMask::ANG_X),
+            (JointAxis::AngY, JointAxesMask::ANG_Y),
+            (JointAxis::AngZ, JointAxesMask::ANG_Z),
+        ];
+        for b in Body::ALL.iter().skip(1) {
+            let i = b.index();
+            let (Some(handle), Some(p)) = (self.joints[i], b.parent()) else {
+                continue;
+            };
+            let (parent, child) = (
+                &state.bodies[self.bodies[p.index()]],
+                &state.bodies[self.bodies[i]],
+            );
+            let q1 = parent.rotation();
+            let mut q = q1.inverse() * child.rotation();
+            if q.w < 0.0 {
+                q = -q;
+            }
+            let turn = (q1.inverse() * (child.angvel() - parent.angvel())).length() * dt;
+            let m = margin + 2.0 * turn;
+            let lim = character.limits[i];
+            let Some(joint) = state.impulse_joints.get(handle) else {
+                continue;
+            };
+            let has = joint.data.limit_axes;
+            let mut want = has;
+            for (k, (_, mask)) in AXES.iter().enumerate() {
+                let a = 2.0 * q.xyz()[k].atan2(q.w);
+                let near = a - m <= lim.min[k] || a + m >= lim.max[k];
+                want.set(*mask, near);
+            }
+            if want == has {
+                continue;
+            }
+            let Some(joint) = state.impulse_joints.get_mut(handle, false) else {
+                continue;
+            };
+            for (k, (axis, mask)) in AXES.iter().enumerate() {
+                if want.contains(*mask) {
+                    joint.data.set_limits(*axis, [lim.min[k], lim.max[k]]);
+                } else {
+                    joint.data.limit_axes.remove(*mask);
+                }
+            }
         }
     }
 

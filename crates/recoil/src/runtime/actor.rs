@@ -417,6 +417,10 @@ impl Actor {
                 .physics
                 .impact_substeps_at((now - contact) as f32);
             self.ragdoll.set_extra_substeps(state, extra);
+            if let Some(margin) = reactor.config.physics.limit_margin {
+                self.ragdoll
+                    .update_limits(state, &reactor.library.character, dt, margin);
+            }
         }
         let emit = |events: &mut Vec<Event>, kind| {
             events.push(Event {

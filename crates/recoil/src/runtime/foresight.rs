@@ -170,6 +170,9 @@ impl Foresight {
             {
                 self.ragdoll.set_extra_substeps(&mut self.state, extra);
             }
+            if let Some(margin) = reactor.config.foresight_physics.limit_margin {
+                self.ragdoll.update_limits(&mut self.state, c, dt, margin);
+            }
             if let Some((ragdoll, play)) = &self.striker {
                 let mut p = *play;
                 p.frame += (self.steps + 1) as f32 * dt * fps;
