@@ -18,6 +18,11 @@
 //! contacts) and at decisions (the feature vector, the look-ahead world, the track's body
 //! data); the same inputs give the same bits on any number of threads.
 //!
+//! Threads: while look-aheads run (the 0.2 s after each hit), a physics step runs the live
+//! world beside them, and them beside each other, on rayon's pool — the one `step` is called
+//! in (`ThreadPool::install`), else the global one; due decisions run in parallel too. With
+//! no look-ahead running a step stays on the calling thread.
+//!
 //! ```
 //! use std::sync::Arc;
 //! use recoil::Library;
