@@ -167,7 +167,8 @@ pub struct PhysicsConfig {
     /// A joint's angular limit is handed to the solver only while the joint is within this
     /// of it (radians; plus twice what its relative angular velocity turns it in one step):
     /// a limit away from its bound is a row that can only push nothing, and a third of the
-    /// joint rows (see [`Ragdoll::update_limits`]). None: every limit, every step.
+    /// joint rows (see [`Ragdoll::update_limits`]; the runtime's worlds call it each step, a
+    /// bare [`World`] solves every limit). None: every limit, every step.
     pub limit_margin: Option<f32>,
 }
 
