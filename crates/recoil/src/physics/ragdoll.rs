@@ -159,8 +159,8 @@ pub struct PhysicsConfig {
     pub warmstart_joints: bool,
     /// Extra solver substeps for a character's bodies (and whatever touches them) just after a
     /// hit (rapier's per-body `additional_solver_iterations`): a heavy ball against a light
-    /// limb is a large mass ratio, and two substeps let the joints carry the blow instead of
-    /// flinging the limb.
+    /// limb is a large mass ratio, and smaller substeps let the joints carry the blow instead
+    /// of flinging the limb.
     pub impact_substeps: usize,
     /// How long after a contact the [`PhysicsConfig::impact_substeps`] last, s.
     pub impact_substeps_s: f32,
