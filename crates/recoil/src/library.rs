@@ -331,7 +331,7 @@ impl Library {
             &CharacterParams::default(),
         );
 
-        let load_clip = |spec: &ClipSpec| -> Result<Clip, LibraryError> {
+        let load_clip = |spec: &ClipSpec, cleaning: &CleanConfig| -> Result<Clip, LibraryError> {
             let bvh = load_bvh(&spec.file)?;
             let map = load_map(&spec.map)?;
             let wrap = |source| LibraryError::Retarget {
@@ -358,7 +358,7 @@ impl Library {
                 &spec.name,
             )
             .map_err(wrap)?;
-            let (clean, _) = clean_clip(&clip, &character, &CleanConfig::default())
+            let (clean, _) = clean_clip(&clip, &character, cleaning)
                 .map_err(|e| wrap(RetargetError::Clip(e)))?;
             Ok(clean)
         };
@@ -374,7 +374,7 @@ impl Library {
         let mut entries = Vec::with_capacity(manifest.entry.len() * 2);
         for e in &manifest.entry {
             check_name(&e.clip.name)?;
-            let clip = load_clip(&e.clip)?;
+            let clip = load_clip(&e.clip, &CleanConfig::default())?;
             let onset_s = match e.onset_s {
                 Some(t) if t.is_finite() && (0.0..=clip.duration()).contains(&t) => t,
                 Some(t) => {
@@ -402,12 +402,15 @@ impl Library {
                 });
             }
         }
-        let mut motion = |s: &ClipSpec, kind: Option<BaseKind>| -> Result<Motion, LibraryError> {
+        let mut motion = |s: &ClipSpec,
+                          kind: Option<BaseKind>,
+                          cleaning: &CleanConfig|
+         -> Result<Motion, LibraryError> {
             check_name(&s.name)?;
             Ok(Motion {
                 name: s.name.clone(),
                 kind,
-                clip: load_clip(s)?,
+                clip: load_clip(s, cleaning)?,
                 file: s.file.clone(),
                 span_s: s.span_s,
             })
@@ -415,17 +418,17 @@ impl Library {
         let base_motions = manifest
             .base
             .iter()
-            .map(|b| motion(&b.clip, Some(b.kind)))
+            .map(|b| motion(&b.clip, Some(b.kind), &CleanConfig::default()))
             .collect::<Result<Vec<_>, _>>()?;
         let opponent_motions = manifest
             .opponent
             .iter()
-            .map(|o| motion(o, None))
+            .map(|o| motion(o, None, &CleanConfig::default()))
             .collect::<Result<Vec<_>, _>>()?;
         let getup_motions = manifest
             .getup
             .iter()
-            .map(|g| motion(g, None))
+            .map(|g| motion(g, None, &CleanConfig::getup()))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Library {
             character,

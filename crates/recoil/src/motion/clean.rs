@@ -25,6 +25,11 @@ pub struct CleanConfig {
     pub smooth_passes: usize,
     /// Planted feet held where they were put down (none: feet as captured).
     pub foot_lock: Option<FootLockConfig>,
+    /// A flight (every shape off the floor) lower than this share of the height a ballistic
+    /// jump of the same duration reaches (g·T²/8) cannot be one: the body hovers (a support
+    /// the capture had, lost to the character's proportions), and is put down on the floor.
+    /// None: flights as captured.
+    pub min_flight_share: Option<f32>,
 }
 
 /// Default [`CleanConfig::floor_tolerance`], m.
@@ -37,6 +42,14 @@ pub const DEFAULT_CONTACT_WINDOW_S: f32 = 0.2;
 pub const DEFAULT_MAX_TURN: f32 = 22.0 * std::f32::consts::PI / 180.0;
 /// Default [`CleanConfig::smooth_passes`].
 pub const DEFAULT_SMOOTH_PASSES: usize = 12;
+/// Default [`CleanConfig::min_flight_share`]. DeepMimic's face-up get-up, retargeted, sits
+/// 12 cm above the floor with a still pelvis for 0.6 s (a ballistic flight that long would
+/// rise 0.49 m); its face-down get-up hops 0.19 m in 0.4 s (0.20 m ballistic) and is kept.
+pub const DEFAULT_MIN_FLIGHT_SHARE: f32 = 0.5;
+/// Above the floor by more than this, a shape is off it (m).
+const OFF_FLOOR: f32 = 0.02;
+/// Gravity for [`CleanConfig::min_flight_share`], m/s².
+const GRAVITY: f32 = 9.81;
 /// Bisection steps of a limb lift.
 const LIFT_STEPS: usize = 12;
 
@@ -54,6 +67,21 @@ impl Default for CleanConfig {
                 min_hip_height: None,
                 ..FootLockConfig::default()
             }),
+            // Flights as captured: see [`CleanConfig::getup`].
+            min_flight_share: None,
+        }
+    }
+}
+
+impl CleanConfig {
+    /// The cleaning of get-up motions: the default, and hovering put down on the floor
+    /// ([`CleanConfig::min_flight_share`]). (Some reaction entries — `dive_roll`,
+    /// `slip_fall_back`, `fall_forward` — and the walk have short low flights too, 13–26
+    /// frames; putting those down changes the library the shipped model was trained on.)
+    pub fn getup() -> CleanConfig {
+        CleanConfig {
+            min_flight_share: Some(DEFAULT_MIN_FLIGHT_SHARE),
+            ..CleanConfig::default()
         }
     }
 }
@@ -68,6 +96,8 @@ pub struct CleanReport {
     pub lowered_m: f32,
     /// Frames smoothed for pops (over all passes).
     pub smoothed: usize,
+    /// Frames of hovering put down on the floor ([`CleanConfig::min_flight_share`]).
+    pub grounded: usize,
 }
 
 /// Limb joints, distal first within each limb, lifted out of the floor in this order.
@@ -192,6 +222,37 @@ fn smooth_pops(character: &Character, poses: &mut [Pose], max_turn: f32) -> usiz
     count
 }
 
+/// Puts down the flights of `poses` (at `fps`) too low for their length to be jumps: every
+/// shape stays more than [`OFF_FLOOR`] up, yet the highest the lowest shape gets is under
+/// `share` of a ballistic jump's g·T²/8. Their root is lowered by the lowest shape's height,
+/// frame by frame (continuous: that height is small at the flight's ends). Returns how many
+/// frames it lowered.
+fn ground_hovering(character: &Character, poses: &mut [Pose], fps: f32, share: f32) -> usize {
+    let lows: Vec<f32> = poses.iter().map(|p| character.lowest_point(p)).collect();
+    let mut grounded = 0;
+    let mut f = 0;
+    while f < lows.len() {
+        if lows[f] <= OFF_FLOOR {
+            f += 1;
+            continue;
+        }
+        let start = f;
+        while f < lows.len() && lows[f] > OFF_FLOOR {
+            f += 1;
+        }
+        let run = start..f;
+        let seconds = (run.len() + 1) as f32 / fps;
+        let apex = lows[run.clone()].iter().copied().fold(0.0, f32::max);
+        if apex < share * GRAVITY * seconds * seconds / 8.0 {
+            for k in run {
+                poses[k].root_position.y -= lows[k];
+                grounded += 1;
+            }
+        }
+    }
+    grounded
+}
+
 /// `clip` (on `character`) cleaned: limbs lifted out of the floor, pops smoothed (isolated
 /// ones averaged away, sustained ones rate-limited), the root height following the lowest
 /// shape (the lowest shape within [`CleanConfig::contact_window_s`] touches the floor: no
@@ -242,6 +303,9 @@ pub fn clean_clip(
         report.raised_m = report.raised_m.max(offset);
         report.lowered_m = report.lowered_m.max(-offset);
         p.root_position.y += offset;
+    }
+    if let Some(share) = config.min_flight_share {
+        report.grounded += ground_hovering(character, &mut poses, clip.fps(), share);
     }
     if let Some(lock) = &config.foot_lock {
         let mut locker = FootLocker::default();
@@ -309,5 +373,63 @@ mod tests {
             descendants(Body::UpperArmL),
         );
         assert!(n >= 1 && after >= -0.006, "{n} lifts, {after}");
+    }
+
+    /// A still stance held 10 cm up for 0.6 s (a lost support) is put down; a ballistic hop
+    /// of 0.4 s (up and down under gravity) is kept; the shipped get-ups hover no more.
+    #[test]
+    fn hovering_is_put_down_and_a_jump_is_kept() {
+        let lib = Library::embedded().unwrap();
+        let c = &lib.character;
+        let stand = lib
+            .base(crate::library::BaseKind::Idle)
+            .unwrap()
+            .clip
+            .poses()[0];
+        let fps = 30.0;
+        let on_floor = |p: &Pose| {
+            let mut p = *p;
+            p.root_position.y -= c.lowest_point(&p);
+            p
+        };
+        let stand = on_floor(&stand);
+        let clip = |lift: &dyn Fn(f32) -> f32| -> Vec<Pose> {
+            (0..60)
+                .map(|f| {
+                    let mut p = stand;
+                    p.root_position.y += lift(f as f32 / fps);
+                    p
+                })
+                .collect()
+        };
+        let hover = |t: f32| if (0.5..1.1).contains(&t) { 0.1 } else { 0.0 };
+        let hop = |t: f32| {
+            let u = t - 0.5;
+            if (0.0..0.4).contains(&u) {
+                0.5 * 9.81 * u * (0.4 - u)
+            } else {
+                0.0
+            }
+        };
+        let mut poses = clip(&hover);
+        assert!(ground_hovering(c, &mut poses, fps, DEFAULT_MIN_FLIGHT_SHARE) >= 15);
+        let high = poses.iter().map(|p| c.lowest_point(p)).fold(0.0, f32::max);
+        assert!(high < 0.001, "still {high} m up");
+        let mut poses = clip(&hop);
+        let before = poses.clone();
+        assert_eq!(
+            ground_hovering(c, &mut poses, fps, DEFAULT_MIN_FLIGHT_SHARE),
+            0
+        );
+        assert_eq!(poses, before);
+        for g in &lib.getup_motions {
+            let mut p = g.clip.poses().to_vec();
+            assert_eq!(
+                ground_hovering(c, &mut p, fps, DEFAULT_MIN_FLIGHT_SHARE),
+                0,
+                "{}",
+                g.name
+            );
+        }
     }
 }
