@@ -167,8 +167,8 @@ fn a_repeat_hit_restarts_the_reaction_from_the_current_motion() {
     );
 }
 
-#[test]
-fn an_opponents_punch_hits_and_the_opponent_idles_after() {
+/// A stage with one idler at the origin.
+fn idle_stage() -> (Stage, ActorId) {
     let mut stage = Stage::new(reactor());
     let a = stage
         .add_actor(&ActorSpec {
@@ -176,6 +176,12 @@ fn an_opponents_punch_hits_and_the_opponent_idles_after() {
             ..ActorSpec::default()
         })
         .unwrap();
+    (stage, a)
+}
+
+#[test]
+fn an_opponents_punch_hits_and_the_opponent_idles_after() {
+    let (mut stage, a) = idle_stage();
     let o = stage.add_opponent(a, &Opponent::default()).unwrap();
     assert!(stage.actor(o).unwrap().is_striker());
     let mut target_events = Vec::new();
@@ -595,13 +601,7 @@ fn a_punch_lands_whenever_it_is_thrown_even_across_the_idle_loop_point() {
     // base motion's loop point (an idle loop is 1.5 s: a punch thrown after 0.5 s meets the
     // target after its loop).
     for wait_s in [0.5, 1.0, 1.5] {
-        let mut stage = Stage::new(reactor());
-        let a = stage
-            .add_actor(&ActorSpec {
-                base: BaseKind::Idle,
-                ..ActorSpec::default()
-            })
-            .unwrap();
+        let (mut stage, a) = idle_stage();
         for _ in 0..(wait_s / FRAME) as usize {
             stage.step(FRAME).unwrap();
         }

@@ -524,12 +524,12 @@ impl Ragdoll {
                 &state.bodies[self.bodies[p.index()]],
                 &state.bodies[self.bodies[i]],
             );
-            let q1 = parent.rotation();
-            let mut q = q1.inverse() * child.rotation();
+            let to_parent = parent.rotation().inverse();
+            let mut q = to_parent * child.rotation();
             if q.w < 0.0 {
                 q = -q;
             }
-            let turn = (q1.inverse() * (child.angvel() - parent.angvel())).length() * dt;
+            let turn = (to_parent * (child.angvel() - parent.angvel())).length() * dt;
             let m = margin + 2.0 * turn;
             let lim = character.limits[i];
             let Some(joint) = state.impulse_joints.get(handle) else {
