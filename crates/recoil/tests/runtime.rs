@@ -617,3 +617,46 @@ fn a_punch_lands_whenever_it_is_thrown_even_across_the_idle_loop_point() {
         assert!(landed, "a punch thrown after {wait_s} s lands");
     }
 }
+
+#[test]
+fn a_blend_between_bodies_lying_face_up_and_face_down_rolls_instead_of_standing_on_its_head() {
+    use glam::{Mat3, Quat};
+    use recoil::Pose;
+    use recoil::response::align::GroundTransform;
+    use recoil::response::blend::eased;
+    use recoil::runtime::actor::{anchor, blend_anchors};
+    let lying = |p: &Pose| p.root_position.y < 0.45;
+    // On its back, head toward +x (pelvis y → +x, front z → +y).
+    let mut face_up = Pose::identity(Vec3::new(2.0, 0.15, 1.0));
+    face_up.rotations[0] = Quat::from_mat3(&Mat3::from_cols(Vec3::Z, Vec3::X, Vec3::Y));
+    // A clip frame on its face, head toward +z (pelvis y → +z, front z → −y).
+    let mut face_down = Pose::identity(Vec3::new(0.0, 0.15, 0.0));
+    face_down.rotations[0] = Quat::from_mat3(&Mat3::from_cols(Vec3::X, Vec3::Z, -Vec3::Y));
+    // How far the pelvis' head axis tips out of the floor's plane over the blend.
+    let tip = |place: GroundTransform| {
+        let to = place.apply(&face_down);
+        (0..=20)
+            .map(|k| {
+                (eased(&face_up, &to, k as f32 / 20.0).rotations[0] * Vec3::Y)
+                    .y
+                    .abs()
+            })
+            .fold(0.0f32, f32::max)
+    };
+    let by_head = tip(blend_anchors(&face_up, &face_down, lying));
+    assert!(by_head < 1e-3, "the head axis tips {by_head}");
+    // The facing anchor turns the clip end for end: half-way the body stands on its head.
+    let by_facing = tip(GroundTransform::between(
+        anchor(&face_up),
+        anchor(&face_down),
+    ));
+    assert!(by_facing > 0.9, "the facing anchor tips only {by_facing}");
+    // Standing poses keep the facing anchor.
+    let (mut a, mut b) = (face_up, face_down);
+    a.root_position.y = 1.0;
+    b.root_position.y = 1.0;
+    assert_eq!(
+        blend_anchors(&a, &b, lying),
+        GroundTransform::between(anchor(&a), anchor(&b))
+    );
+}

@@ -121,6 +121,28 @@ pub fn anchor(pose: &Pose) -> (Vec3, f32) {
     )
 }
 
+/// The anchor that places a clip's pose `to` for a blend from `from`: [`anchor`], except when
+/// both lie on the ground (`lying`), where the yaw is that of the pelvis' up axis (toward the
+/// head). [`ground_yaw`] reads a body lying face up by its feet and one lying face down by its
+/// head (the way each faced as it fell), so anchoring a face-down clip on a face-up body by it
+/// turns the clip end for end, and the blend's rotations then pass head-down through the floor
+/// (the floor lift threw such bodies up 0.7 m in one step); by the head, the two lie along one
+/// line and the blend rolls.
+pub fn blend_anchors(from: &Pose, to: &Pose, lying: impl Fn(&Pose) -> bool) -> GroundTransform {
+    if lying(from) && lying(to) {
+        let head = |p: &Pose| {
+            let up = p.rotations[0] * Vec3::Y;
+            (
+                Vec3::new(p.root_position.x, 0.0, p.root_position.z),
+                up.x.atan2(up.z),
+            )
+        };
+        GroundTransform::between(head(from), head(to))
+    } else {
+        GroundTransform::between(anchor(from), anchor(to))
+    }
+}
+
 /// What a kinematic transition blends from.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum Source {
@@ -464,7 +486,7 @@ impl Actor {
                     plan.place = Some(reactor.place(
                         &self.pose,
                         &raw,
-                        GroundTransform::between(anchor(&self.pose), anchor(&raw)),
+                        blend_anchors(&self.pose, &raw, |p| reactor.is_lying(p)),
                     ));
                     self.state = ActorState::Blend;
                     self.mode = Mode::Dynamic {
