@@ -1,4 +1,4 @@
-//! Physics cost: one 240 Hz step and one simulated second, for one ragdoll and for ten in one
+//! Physics cost: one 120 Hz step and one simulated second, for one ragdoll and for ten in one
 //! world, each ragdoll dynamic on the ground with its PD servos holding the fight-idle pose.
 //! `cargo bench -p recoil --bench physics`; ms per simulated second is the "1 s" rows' time.
 
@@ -44,7 +44,7 @@ fn bench(c: &mut Criterion) {
         for _ in 0..48 {
             world.step();
         }
-        group.bench_with_input(BenchmarkId::new("step_240hz", count), &count, |b, _| {
+        group.bench_with_input(BenchmarkId::new("step_120hz", count), &count, |b, _| {
             b.iter(|| world.step())
         });
         let steps = world.config.rate_hz as usize;

@@ -172,8 +172,16 @@ pub struct PhysicsConfig {
     pub limit_margin: Option<f32>,
 }
 
-/// Default physics rate, Hz.
-pub const DEFAULT_RATE_HZ: f32 = 240.0;
+/// Default physics rate, Hz: each step is [`DEFAULT_SOLVER_ITERATIONS`] substeps, so the solver
+/// runs at 480 Hz, as it did at the former 240 Hz × 2 substeps × 4 inner iterations, with half
+/// the collision detection and the runtime's per-step work. Side by side with that (this 2-core
+/// machine): `recoil stress --impacts 300` 11.9 → 8.8 ms per simulated second, widest joint gap
+/// 1.25 → 1.63 cm, 0 NaN / explosions / sunk both; `recoil crowd` (100 actors, 10 s, seed 7)
+/// real-time factor 0.91 / 0.88 → 1.23 / 1.24; `recoil bench` regret p95 5.0 → 3.1 %. The cost:
+/// `recoil quality`'s direction agreement fell 86 → 83 % over 300 strong hits (seeds 0, 1, 2;
+/// mostly side hits that barely move the body either way). 240 Hz × 2 × 4 remains a setting
+/// (`rate_hz`, `solver_iterations`, `internal_pgs_iterations`) for offline work.
+pub const DEFAULT_RATE_HZ: f32 = 120.0;
 /// Default ground friction (rubber soles on a floor).
 pub const DEFAULT_GROUND_FRICTION: f32 = 0.9;
 /// Default ground restitution (bodies do not bounce off floors).
@@ -182,15 +190,21 @@ pub const DEFAULT_GROUND_RESTITUTION: f32 = 0.0;
 pub const DEFAULT_BODY_FRICTION: f32 = 0.8;
 /// Default body restitution.
 pub const DEFAULT_BODY_RESTITUTION: f32 = 0.1;
-/// Default solver iterations. Measured on 300 random impacts (worst joint separation, cost per
-/// simulated second): 4×1 inner 3.1 cm, 9.0 ms; 1×8 2.1 cm, 6.3 ms; 2×4 1.3 cm, 7.6 ms (chosen:
-/// the margin to the 3 cm explosion bound matters more than the last millisecond).
-pub const DEFAULT_SOLVER_ITERATIONS: usize = 2;
+/// Default solver iterations (substeps per step). Measured at 120 Hz on 300 random impacts
+/// (`recoil stress`: worst joint separation, cost per simulated second; 240 Hz × 2 × 4 for
+/// reference 1.25 cm, 12.5 ms): 4 × 3 inner 1.6 cm, 7.9 ms (chosen); 4 × 2 1.5 cm, 7.6 ms but
+/// `recoil quality` regret p95 13 % on both 160-hit sets (4 × 3: 8 and 10 %); 4 × 1 24
+/// explosions; 3 × 2 3.1 cm and one explosion; 3 × 3 2.8 cm, 7.3 ms; 2 × 4 3.2 cm and one
+/// explosion; 60 Hz × 4 × 4 sank 10 bodies into the floor.
+pub const DEFAULT_SOLVER_ITERATIONS: usize = 4;
 /// Default [`PhysicsConfig::impact_substeps`]. Found in the crowd (100 actors, seed 7): a
 /// 13 kg ball squeezed between a recovering walker's foot and the floor flung the foot at
 /// 37 m/s the step the walker went limp; with +1 substep it moved at 8 m/s, with +2 at 5 m/s.
 /// `recoil quality --scenarios 160 --seed 1` side by side: +2 raised self-penetration p95
-/// 3.0 → 4.4 cm, +1 kept it (2.9 cm); one extra costs ≈ 9 % of a whole response.
+/// 3.0 → 4.4 cm, +1 kept it (2.9 cm); one extra costs ≈ 9 % of a whole response (all at
+/// 240 Hz × 2 substeps). At 120 Hz × 4 substeps, +2 (the same 720 Hz after a hit) let the
+/// same crowd explode once and widened `recoil stress`'s worst joint gap 1.5 → 2.2 cm; +1 did
+/// neither.
 pub const DEFAULT_IMPACT_SUBSTEPS: usize = 1;
 /// Default [`PhysicsConfig::impact_substeps_s`], s: a ball's contact lasts a few steps.
 pub const DEFAULT_IMPACT_SUBSTEPS_S: f32 = 0.1;
@@ -201,7 +215,7 @@ pub const DEFAULT_IMPACT_SUBSTEPS_S: f32 = 0.1;
 /// it after 8.5 s (a joint reached a bound it had not been given).
 pub const DEFAULT_LIMIT_MARGIN: f32 = 0.6;
 /// Default inner PGS iterations (see [`DEFAULT_SOLVER_ITERATIONS`]).
-pub const DEFAULT_INTERNAL_PGS_ITERATIONS: usize = 4;
+pub const DEFAULT_INTERNAL_PGS_ITERATIONS: usize = 3;
 
 impl Default for PhysicsConfig {
     fn default() -> Self {

@@ -130,8 +130,8 @@ pub const DEFAULT_SEARCH_SPAN_S: f32 = 0.8;
 pub const DEFAULT_LYING_PELVIS_HEIGHT: f32 = 0.45;
 /// Default get-up join span, s.
 pub const DEFAULT_GETUP_JOIN_S: f32 = 0.5;
-/// Default substep cap per `step` (8 steps at 240 Hz: 33 ms of simulated time).
-pub const DEFAULT_MAX_SUBSTEPS: u32 = 8;
+/// Default substep cap per `step` (4 steps at 120 Hz: 33 ms of simulated time).
+pub const DEFAULT_MAX_SUBSTEPS: u32 = 4;
 /// Default ball lifetime, s.
 pub const DEFAULT_BALL_LIFETIME_S: f32 = 6.0;
 /// Default actor cap (memory: ≈ 30 KiB of physics per actor).
@@ -146,12 +146,14 @@ pub const DEFAULT_REHIT_COOLDOWN_S: f32 = 0.4;
 /// Default slowest hitting ball, m/s: a ball rolling slower than a brisk walk — kicked about by
 /// the character's own get-up — is no hit (the slowest throws, 3 m/s, arrive faster).
 pub const DEFAULT_MIN_HIT_SPEED: f32 = 2.0;
-/// Default look-ahead steps per live step: 1.13 s of look-ahead in 0.19 s of live time, before
-/// the decision at 0.2 s.
+/// Default look-ahead steps per live step: the 1.17 s look-ahead (0.8 s of search span and an
+/// 11-frame window) in 24 live steps (0.19 s at 120 Hz), before the decision at 0.2 s.
 pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 6;
-/// Default look-ahead physics rate, Hz: the stage's. Measured side by side (`recoil bench`'s
-/// 50 walk impacts): at 120 Hz the crowd runs ≈ 20 % faster but the optimised search's p95
-/// regret rises from 5.2 % to 15.7 % (the coarser track's D is rougher).
+/// Default look-ahead physics rate, Hz: the stage's (the look-ahead predicts the live world).
+/// Measured when the stage ran 240 Hz × 2 substeps × 4 iterations (`recoil bench`'s 50 walk
+/// impacts): look-aheads at 120 Hz × 2 × 4 made the crowd ≈ 20 % faster but the optimised
+/// search's p95 regret rose from 5.2 % to 15.7 %; a look-ahead at 240 Hz beside a 120 Hz stage
+/// (both 480 Hz substeps) gave `recoil quality` no better responses than 120 Hz both.
 pub const DEFAULT_FORESIGHT_RATE_HZ: f32 = crate::physics::ragdoll::DEFAULT_RATE_HZ;
 
 impl Default for ReactorConfig {

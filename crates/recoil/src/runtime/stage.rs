@@ -488,7 +488,7 @@ impl Stage {
         self.events.clear();
         let h = self.params.dt as f64;
         self.accumulator += dt as f64;
-        // A hair of slack so 1/60 s makes exactly four 1/240 s steps.
+        // A hair of slack so 1/60 s makes exactly two 1/120 s steps.
         let mut n = ((self.accumulator + 1e-9) / h).floor() as u64;
         let max = self.reactor.config.max_substeps as u64;
         let mut dropped = 0.0;
