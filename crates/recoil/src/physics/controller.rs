@@ -47,8 +47,8 @@ pub struct ControllerConfig {
 }
 
 /// Natural frequency of the tracking preset, Hz. Rapier's motors lag roughly as 1/frequency:
-/// with the root pinned, the walk's worst joint error measured 25° at 10 Hz, 14° at 25 Hz,
-/// 11° at 30 Hz, 7° at 40 Hz, 4° at 60 Hz (at 120 Hz, 4 substeps × 2 iterations; at 240 Hz ×
+/// with the root pinned, the walk's worst joint error measured 25° at 10 Hz, 15° at 25 Hz,
+/// 12° at 30 Hz, 8° at 40 Hz, 4° at 60 Hz (at 120 Hz, 4 substeps × 3 iterations; at 240 Hz ×
 /// 2 × 4 it was 22°, 10°, 9°, 8° for the first four; the worst is the feet at toe-off, where
 /// the capture turns the foot 13° a frame).
 pub const TRACKING_HZ: f32 = 40.0;
