@@ -51,6 +51,21 @@ pub const STILL_SPEED: f32 = 0.15;
 /// self-penetration (they touch by construction), m.
 pub const REST_OVERLAP_M: f32 = 0.005;
 
+/// How far (absolute) a measure may pass its target and still meet it: the measures are
+/// computed in f32 (a still time of 9 frames at 30 fps is 0.3000000119 s, over a 0.3 s
+/// target in f64).
+pub const TARGET_TOLERANCE: f64 = 1e-6;
+
+/// True when `value` meets `target` (at least it when `at_least`, else at most it), within
+/// [`TARGET_TOLERANCE`].
+fn meets(value: f64, target: f64, at_least: bool) -> bool {
+    if at_least {
+        value >= target - TARGET_TOLERANCE
+    } else {
+        value <= target + TARGET_TOLERANCE
+    }
+}
+
 /// Targets of the default set (the numbers).
 pub mod targets {
     /// Direction agrees on hits ≥ 25 N·s, share.
@@ -682,8 +697,8 @@ pub fn summarise(rows: &[ResponseQuality]) -> QualitySummary {
         regret_p95: quantile(&regrets, 0.95),
         targets: Vec::new(),
     };
-    let at_least = |name: &str, v: f64, t: f64| (name.to_string(), v, t, v >= t);
-    let at_most = |name: &str, v: f64, t: f64| (name.to_string(), v, t, v <= t);
+    let at_least = |name: &str, v: f64, t: f64| (name.to_string(), v, t, meets(v, t, true));
+    let at_most = |name: &str, v: f64, t: f64| (name.to_string(), v, t, meets(v, t, false));
     s.targets = vec![
         at_least(
             "direction agrees (≥ 25 N·s)",
@@ -895,6 +910,19 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_measure_equal_to_its_target_in_f32_meets_it() {
+        let still = f64::from(9.0f32 / 30.0);
+        assert!(
+            still > targets::STILL_P95_S,
+            "the f32 rounding this guards against"
+        );
+        assert!(meets(still, targets::STILL_P95_S, false));
+        assert!(!meets(10.0 / 30.0, targets::STILL_P95_S, false));
+        assert!(meets(f64::from(0.95f32), targets::DIRECTION, true));
+        assert!(!meets(0.94, targets::DIRECTION, true));
+    }
 
     #[test]
     fn sectors_cover_the_circle() {
