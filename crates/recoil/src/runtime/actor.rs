@@ -121,9 +121,9 @@ pub fn anchor(pose: &Pose) -> (Vec3, f32) {
     )
 }
 
-/// The anchor that places a clip's pose `to` for a blend from `from`: [`anchor`], except when
-/// both lie on the ground (`lying`), where the yaw is that of the pelvis' up axis (toward the
-/// head). [`ground_yaw`] reads a body lying face up by its feet and one lying face down by its
+/// Where a blend from pose `from` places a clip's pose `to` (units and frames as [`anchor`]):
+/// from one [`anchor`] onto the other, except when both lie on the ground (`lying`), where each
+/// anchor's yaw is that of the pelvis' up axis (toward the head). [`ground_yaw`] reads a body lying face up by its feet and one lying face down by its
 /// head (the way each faced as it fell), so anchoring a face-down clip on a face-up body by it
 /// turns the clip end for end, and the blend's rotations then pass head-down through the floor
 /// (the floor lift threw such bodies up 0.7 m in one step); by the head, the two lie along one
