@@ -624,7 +624,7 @@ fn a_blend_between_bodies_lying_face_up_and_face_down_rolls_instead_of_standing_
     use recoil::Pose;
     use recoil::response::align::GroundTransform;
     use recoil::response::blend::eased;
-    use recoil::runtime::actor::{anchor, blend_anchors};
+    use recoil::runtime::actor::{anchor, blend_placement};
     let lying = |p: &Pose| p.root_position.y < 0.45;
     // On its back, head toward +x (pelvis y → +x, front z → +y).
     let mut face_up = Pose::identity(Vec3::new(2.0, 0.15, 1.0));
@@ -643,7 +643,7 @@ fn a_blend_between_bodies_lying_face_up_and_face_down_rolls_instead_of_standing_
             })
             .fold(0.0f32, f32::max)
     };
-    let by_head = tip(blend_anchors(&face_up, &face_down, lying));
+    let by_head = tip(blend_placement(&face_up, &face_down, lying));
     assert!(by_head < 1e-3, "the head axis tips {by_head}");
     // The facing anchor turns the clip end for end: half-way the body stands on its head.
     let by_facing = tip(GroundTransform::between(
@@ -656,7 +656,7 @@ fn a_blend_between_bodies_lying_face_up_and_face_down_rolls_instead_of_standing_
     a.root_position.y = 1.0;
     b.root_position.y = 1.0;
     assert_eq!(
-        blend_anchors(&a, &b, lying),
+        blend_placement(&a, &b, lying),
         GroundTransform::between(anchor(&a), anchor(&b))
     );
 }

@@ -115,27 +115,26 @@ impl Playback {
 
 /// The root's ground-plane position and [`ground_yaw`] of a pose (the alignment's anchor).
 pub fn anchor(pose: &Pose) -> (Vec3, f32) {
-    (
-        Vec3::new(pose.root_position.x, 0.0, pose.root_position.z),
-        ground_yaw(pose.rotations[0]),
-    )
+    (ground_position(pose), ground_yaw(pose.rotations[0]))
 }
 
-/// Where a blend from pose `from` places a clip's pose `to` (units and frames as [`anchor`]):
-/// from one [`anchor`] onto the other, except when both lie on the ground (`lying`), where each
-/// anchor's yaw is that of the pelvis' up axis (toward the head). [`ground_yaw`] reads a body lying face up by its feet and one lying face down by its
-/// head (the way each faced as it fell), so anchoring a face-down clip on a face-up body by it
-/// turns the clip end for end, and the blend's rotations then pass head-down through the floor
-/// (the floor lift threw such bodies up 0.7 m in one step); by the head, the two lie along one
-/// line and the blend rolls.
-pub fn blend_anchors(from: &Pose, to: &Pose, lying: impl Fn(&Pose) -> bool) -> GroundTransform {
+/// The root's position on the ground plane (y = 0), m.
+fn ground_position(pose: &Pose) -> Vec3 {
+    Vec3::new(pose.root_position.x, 0.0, pose.root_position.z)
+}
+
+/// Where a blend from pose `from` places a clip's pose `to`: from one [`anchor`] onto the
+/// other, except when both lie on the ground (`lying`), where each anchor's yaw is that of the
+/// pelvis' up axis (toward the head). [`ground_yaw`] reads a body lying face up by its feet and
+/// one lying face down by its head (the way each faced as it fell), so anchoring a face-down
+/// clip on a face-up body by it turns the clip end for end, and the blend's rotations then pass
+/// head-down through the floor (the floor lift threw such bodies up 0.7 m in one step); by the
+/// head, the two lie along one line and the blend rolls.
+pub fn blend_placement(from: &Pose, to: &Pose, lying: impl Fn(&Pose) -> bool) -> GroundTransform {
     if lying(from) && lying(to) {
         let head = |p: &Pose| {
             let up = p.rotations[0] * Vec3::Y;
-            (
-                Vec3::new(p.root_position.x, 0.0, p.root_position.z),
-                up.x.atan2(up.z),
-            )
+            (ground_position(p), up.x.atan2(up.z))
         };
         GroundTransform::between(head(from), head(to))
     } else {
@@ -486,7 +485,7 @@ impl Actor {
                     plan.place = Some(reactor.place(
                         &self.pose,
                         &raw,
-                        blend_anchors(&self.pose, &raw, |p| reactor.is_lying(p)),
+                        blend_placement(&self.pose, &raw, |p| reactor.is_lying(p)),
                     ));
                     self.state = ActorState::Blend;
                     self.mode = Mode::Dynamic {
