@@ -393,6 +393,33 @@ impl SvmModel {
     }
 }
 
+/// Lanes of [`dot`]'s partial sums: independent accumulators the compiler keeps in SIMD
+/// registers, where one running sum waits on each add. `cargo bench --bench classify` on the
+/// shipped model: 114 µs per prediction with one running sum, 62 µs with 4 lanes, 55 µs with 8.
+const DOT_LANES: usize = 8;
+
+/// The dot product of `a` and `b` (the shorter's length), summed in [`DOT_LANES`] interleaved
+/// partial sums. Its rounding differs from LIBSVM's running sum in the last bits only; the
+/// votes are tested equal to LIBSVM's.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; DOT_LANES];
+    let (ca, cb) = (a.chunks_exact(DOT_LANES), b.chunks_exact(DOT_LANES));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..DOT_LANES {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
 /// (entry, votes) for classes with votes, most first, ties in the model's class order.
 fn ranked_votes(labels: &[i32], votes: &[u32]) -> Vec<(usize, f32)> {
     let mut out: Vec<(usize, f32)> = labels
@@ -425,10 +452,7 @@ impl Classifier for SvmModel {
         let (gamma, coef0, degree) = (m.param.gamma, m.param.coef0, m.param.degree);
         let kvalue: Vec<f64> =
             d.sv.chunks_exact(d.terms.max(1))
-                .map(|row| {
-                    let dot: f64 = row.iter().zip(&z).map(|(a, b)| a * b).sum();
-                    (gamma * dot + coef0).powi(degree)
-                })
+                .map(|row| (gamma * dot(row, &z) + coef0).powi(degree))
                 .collect();
         let mut votes = vec![0u32; n];
         let mut p = 0;
@@ -436,9 +460,6 @@ impl Classifier for SvmModel {
             for j in i + 1..n {
                 let (si, sj) = (d.start[i], d.start[j]);
                 let (ci, cj) = (m.n_sv[i], m.n_sv[j]);
-                let dot = |coef: &[f64], k: &[f64]| -> f64 {
-                    coef.iter().zip(k).map(|(a, b)| a * b).sum()
-                };
                 let mut sum = dot(&m.sv_coef[j - 1][si..si + ci], &kvalue[si..si + ci]);
                 sum += dot(&m.sv_coef[i][sj..sj + cj], &kvalue[sj..sj + cj]);
                 sum -= m.rho[p];
