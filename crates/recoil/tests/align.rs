@@ -6,7 +6,7 @@ use recoil::motion::Pose;
 use recoil::response::align::{
     AlignError, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
 };
-use recoil::response::bfgs::{BfgsConfig, minimize};
+use recoil::response::bfgs::{BfgsConfig, Differences, minimize};
 use std::sync::OnceLock;
 
 fn library() -> &'static Library {
@@ -14,38 +14,46 @@ fn library() -> &'static Library {
     LIBRARY.get_or_init(|| Library::embedded().expect("embedded library loads"))
 }
 
+/// Both gradient rules find Rosenbrock's minimum; forward differences spend fewer evaluations.
 #[test]
 fn bfgs_solves_rosenbrock() {
     let rosenbrock = |x: &[f64; 2]| (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
-    let config = BfgsConfig {
-        max_iterations: 500,
-        gradient_step: 1e-6,
-        ..BfgsConfig::default()
-    };
-    let r = minimize(rosenbrock, [-1.2, 1.0], [-5.0, -5.0], [5.0, 5.0], &config);
-    assert!(
-        (r.x[0] - 1.0).abs() < 1e-3 && (r.x[1] - 1.0).abs() < 1e-3,
-        "{:?}",
-        r
-    );
-    assert!(r.evaluations < 2000, "{} evaluations", r.evaluations);
+    let mut evaluations = Vec::new();
+    for differences in [Differences::Central, Differences::Forward] {
+        let config = BfgsConfig {
+            max_iterations: 500,
+            gradient_step: 1e-6,
+            differences,
+            ..BfgsConfig::default()
+        };
+        let r = minimize(rosenbrock, [-1.2, 1.0], [-5.0, -5.0], [5.0, 5.0], &config);
+        assert!(
+            (r.x[0] - 1.0).abs() < 1e-3 && (r.x[1] - 1.0).abs() < 1e-3,
+            "{differences:?}: {r:?}"
+        );
+        assert!(r.evaluations < 2000, "{} evaluations", r.evaluations);
+        evaluations.push(r.evaluations);
+    }
+    assert!(evaluations[1] < evaluations[0], "{evaluations:?}");
 }
 
+/// The minimum on the box's corner, from inside and with a forward step out of the box.
 #[test]
 fn bfgs_respects_bounds() {
     let bowl = |x: &[f64; 2]| (x[0] - 3.0).powi(2) + (x[1] + 1.0).powi(2);
-    let r = minimize(
-        bowl,
-        [0.0, 0.0],
-        [-1.0, 0.0],
-        [2.0, 2.0],
-        &BfgsConfig::default(),
-    );
-    assert!(
-        (r.x[0] - 2.0).abs() < 1e-6 && r.x[1].abs() < 1e-6,
-        "{:?}",
-        r
-    );
+    for differences in [Differences::Central, Differences::Forward] {
+        let config = BfgsConfig {
+            differences,
+            ..BfgsConfig::default()
+        };
+        for start in [[0.0, 0.0], [2.0, 2.0]] {
+            let r = minimize(bowl, start, [-1.0, 0.0], [2.0, 2.0], &config);
+            assert!(
+                (r.x[0] - 2.0).abs() < 1e-6 && r.x[1].abs() < 1e-6,
+                "{differences:?} from {start:?}: {r:?}"
+            );
+        }
+    }
 }
 
 /// `poses` turned by `yaw` about +Y through the origin and shifted by `shift` on the ground.

@@ -14,14 +14,14 @@ use crate::character::{BODY_COUNT, Character};
 use crate::motion::heading::ground_yaw;
 use crate::motion::pose::rotation_angle_between;
 use crate::motion::{Pose, forward_kinematics};
-use crate::response::bfgs::{BfgsConfig, minimize};
+use crate::response::bfgs::{BfgsConfig, Differences, minimize};
 use glam::{Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// Version of the alignment's arithmetic (D, the searches, BFGS): datasets record it (through
 /// their labeller hash), so rows labelled by other code are not mixed with new ones. Bump it
 /// whenever a change moves any D or search result.
-pub const ALIGNMENT_VERSION: u32 = 4;
+pub const ALIGNMENT_VERSION: u32 = 5;
 
 /// Why an alignment cannot be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -252,6 +252,52 @@ impl GroundTransform {
     }
 }
 
+/// A turn about +Y by a yaw (radians), in the form the window error applies to every body of
+/// every window frame: a few multiplies where a general quaternion rotation of a vector costs
+/// three times as many (`cargo bench --bench align`).
+#[derive(Clone, Copy, Debug)]
+struct YawTurn {
+    cos: f32,
+    sin: f32,
+    half_cos: f32,
+    half_sin: f32,
+}
+
+impl YawTurn {
+    fn new(yaw: f32) -> YawTurn {
+        let (sin, cos) = yaw.sin_cos();
+        let (half_sin, half_cos) = (0.5 * yaw).sin_cos();
+        YawTurn {
+            cos,
+            sin,
+            half_cos,
+            half_sin,
+        }
+    }
+
+    /// `v` turned.
+    #[inline]
+    fn vec(&self, v: Vec3) -> Vec3 {
+        Vec3::new(
+            self.cos * v.x + self.sin * v.z,
+            v.y,
+            self.cos * v.z - self.sin * v.x,
+        )
+    }
+
+    /// The rotation `q` turned (the turn's quaternion times `q`).
+    #[inline]
+    fn quat(&self, q: Quat) -> Quat {
+        let (c, s) = (self.half_cos, self.half_sin);
+        Quat::from_xyzw(
+            c * q.x + s * q.z,
+            c * q.y + s * q.w,
+            c * q.z - s * q.x,
+            c * q.w - s * q.y,
+        )
+    }
+}
+
 /// The window error D(fs, fm) between the simulation `s` and the clip `m` (see the module docs).
 pub fn window_error(
     s: &MotionFeatures,
@@ -260,7 +306,9 @@ pub fn window_error(
     fm: f32,
     config: &WindowConfig,
 ) -> f32 {
-    let GroundTransform { turn, shift } = GroundTransform::between(s.anchor(fs), m.anchor(fm));
+    let ((s_root, s_yaw), (m_root, m_yaw)) = (s.anchor(fs), m.anchor(fm));
+    let turn = YawTurn::new(s_yaw - m_yaw);
+    let shift = s_root - turn.vec(m_root);
     let mut d = 0.0;
     for (i, w) in config.frame_weights.iter().enumerate() {
         let (si, su) = s.at(fs + i as f32);
@@ -269,9 +317,9 @@ pub fn window_error(
         for b in 0..BODY_COUNT {
             let (sp, sv, sq) = s.body(si, su, b);
             let (mp, mv, mq) = m.body(mi, mu, b);
-            frame += config.position_weights[b] * sp.distance(turn * mp + shift)
-                + config.velocity_weights[b] * sv.distance(turn * mv)
-                + config.angle_weights[b] * rotation_angle_between(sq, turn * mq);
+            frame += config.position_weights[b] * sp.distance(turn.vec(mp) + shift)
+                + config.velocity_weights[b] * sv.distance(turn.vec(mv))
+                + config.angle_weights[b] * rotation_angle_between(sq, turn.quat(mq));
         }
         d += w * frame;
     }
@@ -352,7 +400,7 @@ pub fn exhaustive(
         .collect())
 }
 
-/// Central-difference step of the BFGS gradient, frames: wide enough to see past the kinks
+/// Difference step of the BFGS gradient, frames: wide enough to see past the kinks
 /// of frame interpolation.
 pub const BFGS_GRADIENT_STEP_FRAMES: f64 = 0.25;
 
@@ -360,6 +408,12 @@ pub const BFGS_GRADIENT_STEP_FRAMES: f64 = 0.25;
 /// frames), so progress after a few steps is noise (4 and 12 gave the same regret on 67
 /// scenarios, 4 at two thirds of the cost).
 pub const BFGS_MAX_ITERATIONS: usize = 4;
+/// Default BFGS gradient differences: forward, one evaluation per variable where central
+/// differences take two (the gradient was four fifths of BFGS's evaluations). `recoil bench`
+/// side by side with central: the optimised search 0.61 → 0.42 ms (106× → 128× against the
+/// exhaustive one), regret p95 3.1 → 2.8 % (50 walk impacts, seed 0); 150 impacts on seeds 3
+/// and 4: p95 11.0 → 11.1 % and 9.3 → 9.3 %, median 0.0 / 0.1 → 0.0 / 0.0 %.
+pub const BFGS_DIFFERENCES: Differences = Differences::Forward;
 /// Most line-search halvings per BFGS iteration.
 pub const BFGS_MAX_BACKTRACKS: usize = 8;
 /// BFGS stops when an iteration gains less than this fraction of D.
@@ -389,6 +443,8 @@ pub struct SearchConfig {
     pub refined_starts: usize,
     /// Most BFGS iterations per refined start.
     pub bfgs_iterations: usize,
+    /// How BFGS differences its numerical gradient.
+    pub bfgs_differences: Differences,
 }
 
 impl Default for SearchConfig {
@@ -402,6 +458,7 @@ impl Default for SearchConfig {
             patience: DEFAULT_PATIENCE,
             refined_starts: DEFAULT_REFINED_STARTS,
             bfgs_iterations: BFGS_MAX_ITERATIONS,
+            bfgs_differences: BFGS_DIFFERENCES,
         }
     }
 }
@@ -458,6 +515,7 @@ pub fn optimised(
         max_iterations: search.bfgs_iterations,
         max_backtracks: BFGS_MAX_BACKTRACKS,
         value_tolerance: BFGS_VALUE_TOLERANCE,
+        differences: search.bfgs_differences,
         ..BfgsConfig::default()
     };
     let lower = [fs_first as f64, fm_first as f64];
@@ -500,4 +558,26 @@ pub fn optimised(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The cheap turn is the quaternion turn about +Y, on vectors and rotations.
+    #[test]
+    fn yaw_turn_is_the_quaternion_turn() {
+        for k in 0..40 {
+            let yaw = -7.0 + 0.37 * k as f32;
+            let (turn, q) = (YawTurn::new(yaw), Quat::from_rotation_y(yaw));
+            let v = Vec3::new(0.3 * k as f32 - 2.0, 1.1, 0.7 - 0.05 * k as f32);
+            let r = Quat::from_euler(glam::EulerRot::XYZ, 0.1 * k as f32, 0.4, -0.2).normalize();
+            assert!((turn.vec(v) - q * v).length() < 1e-5, "vector at yaw {yaw}");
+            let (a, b) = (turn.quat(r), q * r);
+            assert!(
+                (a - b).length() < 1e-6 || (a + b).length() < 1e-6,
+                "rotation at yaw {yaw}"
+            );
+        }
+    }
 }

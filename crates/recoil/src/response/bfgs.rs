@@ -9,9 +9,11 @@ pub struct BfgsConfig {
     pub max_iterations: usize,
     /// Stop when the gradient's largest component is below this.
     pub gradient_tolerance: f64,
-    /// Central-difference step of the numerical gradient, in the variables' own units (an
-    /// absolute step: a relative one would span 15 frames at clip frame 60).
+    /// Step of the numerical gradient, in the variables' own units (an absolute step: a
+    /// relative one would span 15 frames at clip frame 60).
     pub gradient_step: f64,
+    /// How the numerical gradient is differenced.
+    pub differences: Differences,
     /// Armijo sufficient-decrease constant of the backtracking line search.
     pub armijo: f64,
     /// Most halvings of the line-search step.
@@ -26,11 +28,23 @@ impl Default for BfgsConfig {
             max_iterations: 100,
             gradient_tolerance: 1e-6,
             gradient_step: 1e-4,
+            differences: Differences::Central,
             armijo: 1e-4,
             max_backtracks: 40,
             value_tolerance: 0.0,
         }
     }
+}
+
+/// How [`minimize`] differences its numerical gradient.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Differences {
+    /// (f(x + h) − f(x − h)) / 2h: two evaluations per variable.
+    Central,
+    /// (f(x + h) − f(x)) / h, backward at an upper bound: one evaluation per variable, f(x)
+    /// being known.
+    Forward,
 }
 
 /// The result of [`minimize`].
@@ -59,21 +73,28 @@ pub fn minimize<const N: usize>(
     let clamp = |x: [f64; N]| std::array::from_fn::<f64, N, _>(|i| x[i].clamp(lower[i], upper[i]));
     let mut x = clamp(start);
     let mut fx = eval(&x);
-    let gradient = |x: &[f64; N], eval: &mut dyn FnMut(&[f64; N]) -> f64| -> [f64; N] {
+    let gradient = |x: &[f64; N], fx: f64, eval: &mut dyn FnMut(&[f64; N]) -> f64| -> [f64; N] {
         std::array::from_fn(|i| {
             let h = config.gradient_step;
             let mut a = *x;
             let mut b = *x;
-            a[i] = (x[i] + h).min(upper[i]);
-            b[i] = (x[i] - h).max(lower[i]);
-            if a[i] == b[i] {
-                0.0
-            } else {
-                (eval(&a) - eval(&b)) / (a[i] - b[i])
+            match config.differences {
+                Differences::Central => {
+                    a[i] = (x[i] + h).min(upper[i]);
+                    b[i] = (x[i] - h).max(lower[i]);
+                }
+                Differences::Forward if x[i] + h <= upper[i] => a[i] = x[i] + h,
+                Differences::Forward => b[i] = (x[i] - h).max(lower[i]),
             }
+            if a[i] == b[i] {
+                return 0.0;
+            }
+            let fa = if a[i] == x[i] { fx } else { eval(&a) };
+            let fb = if b[i] == x[i] { fx } else { eval(&b) };
+            (fa - fb) / (a[i] - b[i])
         })
     };
-    let mut g = gradient(&x, &mut eval);
+    let mut g = gradient(&x, fx, &mut eval);
     // Inverse Hessian approximation, starting at the identity.
     let mut h = [[0.0; N]; N];
     for (i, row) in h.iter_mut().enumerate() {
@@ -108,7 +129,7 @@ pub fn minimize<const N: usize>(
         let Some((x_new, f_new)) = accepted else {
             break;
         };
-        let g_new = gradient(&x_new, &mut eval);
+        let g_new = gradient(&x_new, f_new, &mut eval);
         let s: [f64; N] = std::array::from_fn(|i| x_new[i] - x[i]);
         let y: [f64; N] = std::array::from_fn(|i| g_new[i] - g[i]);
         let sy: f64 = (0..N).map(|i| s[i] * y[i]).sum();
