@@ -4,7 +4,8 @@ use glam::{Quat, Vec3};
 use recoil::Library;
 use recoil::motion::Pose;
 use recoil::response::align::{
-    AlignError, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised, window_error,
+    AlignError, MotionFeatures, SearchConfig, WindowConfig, exhaustive, optimised,
+    sampled_window_error, window_error,
 };
 use recoil::response::bfgs::{BfgsConfig, Differences, minimize};
 use std::sync::OnceLock;
@@ -91,6 +92,10 @@ fn window_error_ignores_the_global_yaw_and_ground_position_of_the_track() {
         let b = window_error(&t, &m, fs, fm, &config);
         assert!((a - b).abs() < 1e-3 * a.max(1.0), "{a} vs {b}");
         assert!(a > 0.05, "different motions differ: {a}");
+        // The grid's sampled D: the whole window at stride 1, an estimate near D at 2.
+        assert_eq!(sampled_window_error(&s, &m, fs, fm, &config, 1), a);
+        let half = sampled_window_error(&s, &m, fs, fm, &config, 2);
+        assert!((half - a).abs() < 0.25 * a, "{half} vs {a}");
     }
 }
 

@@ -306,11 +306,26 @@ pub fn window_error(
     fm: f32,
     config: &WindowConfig,
 ) -> f32 {
+    sampled_window_error(s, m, fs, fm, config, 1)
+}
+
+/// D(fs, fm) estimated from every `stride`-th window frame, their weights scaled by `stride`
+/// (1: D itself, bit for bit): the optimised search's grid ranks its points by it.
+pub fn sampled_window_error(
+    s: &MotionFeatures,
+    m: &MotionFeatures,
+    fs: f32,
+    fm: f32,
+    config: &WindowConfig,
+    stride: usize,
+) -> f32 {
     let ((s_root, s_yaw), (m_root, m_yaw)) = (s.anchor(fs), m.anchor(fm));
     let turn = YawTurn::new(s_yaw - m_yaw);
     let shift = s_root - turn.vec(m_root);
+    let stride = stride.max(1);
+    let scale = stride as f32;
     let mut d = 0.0;
-    for (i, w) in config.frame_weights.iter().enumerate() {
+    for (i, w) in config.frame_weights.iter().enumerate().step_by(stride) {
         let (si, su) = s.at(fs + i as f32);
         let (mi, mu) = m.at(fm + i as f32);
         let mut frame = 0.0;
@@ -321,7 +336,7 @@ pub fn window_error(
                 + config.velocity_weights[b] * sv.distance(turn.vec(mv))
                 + config.angle_weights[b] * rotation_angle_between(sq, turn.quat(mq));
         }
-        d += w * frame;
+        d += w * scale * frame;
     }
     d
 }
@@ -426,6 +441,16 @@ pub const DEFAULT_PATIENCE: usize = 3;
 /// Default grid step, frames. The paper's 10 misses narrow basins: on 67 walk impacts (top-1
 /// SVM, 2 starts) p95 regret 13.6 % at 10 frames, 5.2 % at 8, for 10 % more time.
 pub const DEFAULT_GRID_STEP: usize = 8;
+/// Default [`SearchConfig::polish_radius`]: the 3 × 3 whole frames around the result. `recoil
+/// bench` side by side with 0 (the nearest whole frame only, 8 evaluations fewer): regret
+/// median 0.0 → 0.2–0.5 % and p95 9.3 → 10.2 % (150 impacts, seed 4) for 5 % of the time.
+pub const DEFAULT_POLISH_RADIUS: usize = 1;
+/// Default [`SearchConfig::grid_stride`]: every other window frame (the grid only picks BFGS's
+/// starts; BFGS and the polish use the whole window). `recoil bench` side by side with 1: the
+/// optimised search 0.42 → 0.38 ms (128× → 145× against the exhaustive one), regret the same
+/// (p95 2.8 %, 11.1 %, 9.3 % on 50 impacts seed 0 and 150 on seeds 3 and 4); at 3, 153–160×
+/// but p95 10.5 % on seed 4; at 5, p95 3.6 % on seed 0.
+pub const DEFAULT_GRID_STRIDE: usize = 2;
 /// Default BFGS starts (the best grid points): a second start halves the p95 regret
 /// (19.9 → 11.7 % on 71 other impacts) for 17 % more time.
 pub const DEFAULT_REFINED_STARTS: usize = 2;
@@ -445,6 +470,11 @@ pub struct SearchConfig {
     pub bfgs_iterations: usize,
     /// How BFGS differences its numerical gradient.
     pub bfgs_differences: Differences,
+    /// The grid ranks its points by every this many window frames (1: the whole window).
+    pub grid_stride: usize,
+    /// The result is polished on the whole frames within this many frames of it on both axes
+    /// (0: the nearest whole frame only).
+    pub polish_radius: usize,
 }
 
 impl Default for SearchConfig {
@@ -459,6 +489,8 @@ impl Default for SearchConfig {
             refined_starts: DEFAULT_REFINED_STARTS,
             bfgs_iterations: BFGS_MAX_ITERATIONS,
             bfgs_differences: BFGS_DIFFERENCES,
+            grid_stride: DEFAULT_GRID_STRIDE,
+            polish_radius: DEFAULT_POLISH_RADIUS,
         }
     }
 }
@@ -485,7 +517,7 @@ pub fn optimised(
         let mut row_best = f32::INFINITY;
         let mut fm = fm_first;
         loop {
-            let e = window_error(s, m, fs as f32, fm as f32, config);
+            let e = sampled_window_error(s, m, fs as f32, fm as f32, config, search.grid_stride);
             grid.push(Alignment {
                 clip,
                 fs: fs as f32,
@@ -521,7 +553,11 @@ pub fn optimised(
     let lower = [fs_first as f64, fm_first as f64];
     let upper = [fs_last as f64, fm_last as f64];
     let f = |x: &[f64; 2]| window_error(s, m, x[0] as f32, x[1] as f32, config) as f64;
-    let mut out = grid[0];
+    // The grid's errors may be sampled ones: the result is the best refined D.
+    let mut out = Alignment {
+        error: f32::INFINITY,
+        ..grid[0]
+    };
     for start in grid.iter().take(search.refined_starts.max(1)) {
         let r = minimize(f, [start.fs as f64, start.fm as f64], lower, upper, &bfgs);
         if (r.value as f32) < out.error {
@@ -536,8 +572,9 @@ pub fn optimised(
     // D is a sum of norms, kinked at exact matches (which sit on whole frames when the track is
     // a replay of the clip): polish on the whole frames around the result.
     let (fs0, fm0) = (out.fs.round() as i64, out.fm.round() as i64);
-    for dfs in -1..=1i64 {
-        for dfm in -1..=1i64 {
+    let r = search.polish_radius as i64;
+    for dfs in -r..=r {
+        for dfm in -r..=r {
             let (a, b) = (fs0 + dfs, fm0 + dfm);
             if a < fs_first as i64
                 || a > fs_last as i64
