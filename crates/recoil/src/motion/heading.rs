@@ -73,3 +73,11 @@ pub fn ground_yaw(root_rotation: Quat) -> f32 {
     let v = Vec3::new(f.x, 0.0, f.z) + (1.0 - level) * toward_head * Vec3::new(u.x, 0.0, u.z);
     v.x.atan2(v.z)
 }
+
+/// Yaw (radians, about +Y, 0 = toward +Z) of the pelvis' up axis projected on the ground: the
+/// direction of the head of a body lying down, face up or face down alike (where
+/// [`ground_yaw`] reads a face-up body by its feet).
+pub fn head_yaw(root_rotation: Quat) -> f32 {
+    let up = root_rotation * Vec3::Y;
+    up.x.atan2(up.z)
+}

@@ -6,7 +6,7 @@
 
 use crate::character::{BODY_COUNT, Body, Character};
 use crate::motion::footlock::FootLocker;
-use crate::motion::heading::ground_yaw;
+use crate::motion::heading::{ground_yaw, head_yaw};
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
 use crate::physics::ragdoll::{Ragdoll, WorldState, pose_from_transforms};
 use crate::physics::track::TrackFrame;
@@ -124,18 +124,15 @@ fn ground_position(pose: &Pose) -> Vec3 {
 }
 
 /// Where a blend from pose `from` places a clip's pose `to`: from one [`anchor`] onto the
-/// other, except when both lie on the ground (`lying`), where each anchor's yaw is that of the
-/// pelvis' up axis (toward the head). [`ground_yaw`] reads a body lying face up by its feet and
+/// other, except when both lie on the ground (`lying`), where each anchor's yaw is
+/// [`head_yaw`]. [`ground_yaw`] reads a body lying face up by its feet and
 /// one lying face down by its head (the way each faced as it fell), so anchoring a face-down
 /// clip on a face-up body by it turns the clip end for end, and the blend's rotations then pass
 /// head-down through the floor (the floor lift threw such bodies up 0.7 m in one step); by the
 /// head, the two lie along one line and the blend rolls.
 pub fn blend_placement(from: &Pose, to: &Pose, lying: impl Fn(&Pose) -> bool) -> GroundTransform {
     if lying(from) && lying(to) {
-        let head = |p: &Pose| {
-            let up = p.rotations[0] * Vec3::Y;
-            (ground_position(p), up.x.atan2(up.z))
-        };
+        let head = |p: &Pose| (ground_position(p), head_yaw(p.rotations[0]));
         GroundTransform::between(head(from), head(to))
     } else {
         GroundTransform::between(anchor(from), anchor(to))
