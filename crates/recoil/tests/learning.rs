@@ -381,3 +381,27 @@ fn the_shipped_model_fits_the_embedded_library_and_drives_the_pipeline() {
         "top-1 aligns the most-voted entry"
     );
 }
+
+/// The shipped model's prediction (support vectors and coefficients stored in f32) votes as
+/// LIBSVM's own decision values do, on 1000 seeded vectors spread over its standardised range.
+#[test]
+fn the_shipped_models_dense_votes_are_libsvms() {
+    let model = default_model().unwrap();
+    let layout = recoil::runtime::ReactorConfig::default().features;
+    let s = &model.header.standardiser;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut winners = std::collections::BTreeSet::new();
+    for _ in 0..1000 {
+        let mut x = vec![0.0f32; layout.len()];
+        for (k, &i) in s.indices.iter().enumerate() {
+            x[i] = s.mean[k] + rng.random_range(-2.5f32..2.5) / s.inv_std[k];
+        }
+        let votes = model.rank(&x);
+        assert_eq!(votes, model.libsvm_votes(&x));
+        winners.insert(votes[0].0);
+    }
+    assert!(
+        winners.len() >= 3,
+        "the vectors reach several classes: {winners:?}"
+    );
+}

@@ -126,14 +126,23 @@ pub struct SvmModel {
     dense: Dense,
 }
 
-/// The support vectors as one dense row-major matrix, for prediction: LIBSVM's sparse dot
-/// products cost 87 µs per prediction on 2773 support vectors × 20 terms, dense ones a
-/// fraction of that (`cargo bench --bench classify`). Same arithmetic as LIBSVM's
-/// `svm_predict_values`.
+/// The support vectors as one dense row-major matrix and the pairwise coefficients beside
+/// them, both stored in f32 and multiplied in f64, for prediction. LIBSVM's sparse dot products
+/// cost 87 µs per prediction on 2773 support vectors × 20 terms, dense ones a fraction of that
+/// (`cargo bench --bench classify`). f32 storage halves what a prediction reads (the shipped
+/// model: 3814 vectors × (20 terms + 17 coefficients), 1.13 → 0.56 MB), which is what a
+/// decision pays for when the model has left the cache: `recoil bench`'s first prediction
+/// after the exhaustive search took 0.2 ms in f64 against 0.08 ms warm. The sums are
+/// LIBSVM's (`svm_predict_values`) on inputs rounded to f32 (relative 6e-8); the votes are
+/// tested equal to LIBSVM's.
 #[derive(Clone, Debug)]
 struct Dense {
     terms: usize,
-    sv: Vec<f64>,
+    sv: Vec<f32>,
+    /// LIBSVM's `sv_coef`, (classes − 1) rows of one coefficient per support vector.
+    coef: Vec<f32>,
+    /// Number of support vectors (the length of a `coef` row).
+    vectors: usize,
     /// First support vector of each class.
     start: Vec<usize>,
 }
@@ -145,15 +154,32 @@ impl Dense {
             for n in nodes {
                 let i = n.index as usize;
                 if (1..=terms).contains(&i) {
-                    sv[r * terms + i - 1] = n.value;
+                    sv[r * terms + i - 1] = n.value as f32;
                 }
             }
         }
+        let coef = model
+            .sv_coef
+            .iter()
+            .flat_map(|row| row.iter().map(|&c| c as f32))
+            .collect();
         let mut start = vec![0; model.nr_class];
         for i in 1..model.nr_class {
             start[i] = start[i - 1] + model.n_sv[i - 1];
         }
-        Dense { terms, sv, start }
+        Dense {
+            terms,
+            sv,
+            coef,
+            vectors: model.sv.len(),
+            start,
+        }
+    }
+
+    /// Class pair coefficient row `r`'s coefficients of support vectors `range`.
+    fn coef(&self, r: usize, range: std::ops::Range<usize>) -> &[f32] {
+        let row = r * self.vectors;
+        &self.coef[row + range.start..row + range.end]
     }
 }
 
@@ -398,10 +424,10 @@ impl SvmModel {
 /// shipped model: 114 µs per prediction with one running sum, 62 µs with 4 lanes, 55 µs with 8.
 const DOT_LANES: usize = 8;
 
-/// The dot product of `a` and `b` (the shorter's length), summed in [`DOT_LANES`] interleaved
-/// partial sums. Its rounding differs from LIBSVM's running sum in the last bits only; the
-/// votes are tested equal to LIBSVM's.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// The dot product of `a` (widened to f64) and `b` (the shorter's length), summed in
+/// [`DOT_LANES`] interleaved partial sums. Its rounding differs from LIBSVM's running sum in the
+/// last bits only; the votes are tested equal to LIBSVM's.
+fn dot(a: &[f32], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [0.0f64; DOT_LANES];
@@ -410,11 +436,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         .remainder()
         .iter()
         .zip(cb.remainder())
-        .map(|(x, y)| x * y)
+        .map(|(&x, y)| f64::from(x) * y)
         .sum();
     for (x, y) in ca.zip(cb) {
         for l in 0..DOT_LANES {
-            acc[l] += x[l] * y[l];
+            acc[l] += f64::from(x[l]) * y[l];
         }
     }
     acc.iter().sum::<f64>() + tail
@@ -460,8 +486,8 @@ impl Classifier for SvmModel {
             for j in i + 1..n {
                 let (si, sj) = (d.start[i], d.start[j]);
                 let (ci, cj) = (m.n_sv[i], m.n_sv[j]);
-                let mut sum = dot(&m.sv_coef[j - 1][si..si + ci], &kvalue[si..si + ci]);
-                sum += dot(&m.sv_coef[i][sj..sj + cj], &kvalue[sj..sj + cj]);
+                let mut sum = dot(d.coef(j - 1, si..si + ci), &kvalue[si..si + ci]);
+                sum += dot(d.coef(i, sj..sj + cj), &kvalue[sj..sj + cj]);
                 sum -= m.rho[p];
                 votes[if sum > 0.0 { i } else { j }] += 1;
                 p += 1;
