@@ -33,6 +33,23 @@ impl Pose {
         }
     }
 
+    /// [`Pose::interpolate`] for joint servos: each rotation slerps between the w ≥ 0 forms of
+    /// the two (not toward the nearer of ±`other`), so the blend never turns a joint through a
+    /// half turn from its rest, where a spherical joint motor's per-axis angles (2·asin of the
+    /// w ≥ 0 quaternion's x, y, z) jump to their negations, and no joint turns further from
+    /// rest than the farther of its two ends. A blend from a flung arm toward a clip frame
+    /// nearly opposite it otherwise passed through the half turn (or swapped arcs as the clip
+    /// moved) and the servo whipped the arm at 40 m/s.
+    pub fn interpolate_for_servos(&self, other: &Pose, t: f32) -> Pose {
+        let positive = |q: Quat| if q.w < 0.0 { -q } else { q };
+        Pose {
+            root_position: self.root_position.lerp(other.root_position, t),
+            rotations: std::array::from_fn(|i| {
+                slerp_as_given(positive(self.rotations[i]), positive(other.rotations[i]), t)
+            }),
+        }
+    }
+
     /// Turns `self`'s rotations so that no body's world rotation turned more than `max_angle`
     /// (radians) since `previous` (parents first: each body's limit sees its parent's limited
     /// turn): a bound on how fast any body may turn between two output frames — what turns
@@ -71,6 +88,26 @@ impl Pose {
     }
 }
 
+/// Slerp from `a` to `b` by `t` along the arc through the quaternions as given, even where
+/// they lie in opposite hemispheres (glam's slerp, which then turns `b` round, otherwise).
+fn slerp_as_given(a: Quat, b: Quat, t: f32) -> Quat {
+    let d = a.dot(b);
+    if d >= 0.0 {
+        return a.slerp(b, t).normalize();
+    }
+    let theta = d.max(-1.0).acos();
+    let s = theta.sin();
+    if s < SLERP_MIN_SIN {
+        // Exactly opposite: every arc is as short; the one glam takes.
+        return a.slerp(b, t).normalize();
+    }
+    (a * (((1.0 - t) * theta).sin() / s) + b * ((t * theta).sin() / s)).normalize()
+}
+
+/// Below this sine of the quaternions' angle, [`slerp_as_given`]'s two rotations are taken as
+/// exactly opposite.
+const SLERP_MIN_SIN: f32 = 1e-4;
+
 /// Angle (radians, in [0, π]) of the rotation taking `a` to `b`.
 /// Computed from the chord between the quaternions (the nearer of ±b): ‖a − b‖ = 2 sin(θ/4);
 /// exact, accurate for tiny angles (unlike acos of the dot), and without the quaternion product
@@ -93,6 +130,36 @@ mod tests {
             w[b.index()] = parent * p.rotations[b.index()];
         }
         w
+    }
+
+    #[test]
+    fn a_servo_blend_never_turns_a_joint_through_a_half_turn() {
+        // 120° about +X toward 80° about −X: the shortest arc (160°) passes a half turn from
+        // rest, where the joint motors' per-axis angles jump; the servo blend goes through rest.
+        let mut a = Pose::identity(Vec3::ZERO);
+        let mut b = a;
+        a.rotations[Body::UpperArmL.index()] = Quat::from_rotation_x(120f32.to_radians());
+        b.rotations[Body::UpperArmL.index()] = Quat::from_rotation_x(-80f32.to_radians());
+        let at = |t: f32| a.interpolate_for_servos(&b, t).rotations[Body::UpperArmL.index()];
+        assert!(
+            a.interpolate(&b, 0.5).rotations[Body::UpperArmL.index()]
+                .w
+                .abs()
+                < 0.2
+        );
+        let mut last = at(0.0);
+        assert!(rotation_angle_between(last, a.rotations[Body::UpperArmL.index()]) < 1e-3);
+        for k in 1..=100 {
+            let q = at(k as f32 / 100.0);
+            assert!(q.w >= 0.5 - 1e-5, "at {k}%: w {}", q.w);
+            assert!(rotation_angle_between(q, last) < 0.05, "a jump at {k}%");
+            last = q;
+        }
+        assert!(rotation_angle_between(last, b.rotations[Body::UpperArmL.index()]) < 1e-3);
+        // Blends that stay within a quarter turn of each other are the plain ones.
+        let mut c = a;
+        c.rotations[Body::UpperArmL.index()] = Quat::from_rotation_x(60f32.to_radians());
+        assert_eq!(a.interpolate_for_servos(&c, 0.3), a.interpolate(&c, 0.3));
     }
 
     #[test]

@@ -44,7 +44,26 @@ pub struct ControllerConfig {
     pub legs: Gains,
     /// Largest torque per axis, N·m (`None`: unlimited).
     pub torque_limit: Option<f32>,
+    /// Largest target rotation of a joint from its rest, radians: see
+    /// [`DEFAULT_MAX_TARGET_ANGLE`].
+    pub max_target_angle: f32,
+    /// Largest target joint rate fed forward, rad/s: see [`DEFAULT_MAX_TARGET_RATE`].
+    pub max_target_rate: f32,
 }
+
+/// Default [`ControllerConfig::max_target_angle`]: 160°, above the largest local rotation of
+/// any clip of the embedded library (158°, a shin of the face-up get-up). Rapier measures a
+/// spherical joint's angle per axis as 2·asin of the w ≥ 0 quaternion's x, y, z, which jumps
+/// to its negation as the rotation passes 180°: a target just past it and a body just short of
+/// it are a small turn apart but a whole-range error apart, and the servo whips the limb the
+/// long way round. Found in the crowd (100 actors, seed 11): a blend from a flung arm toward a
+/// mirrored dive roll asked the shoulder for 178° and the forearm went 41 m/s.
+pub const DEFAULT_MAX_TARGET_ANGLE: f32 = 160.0 * std::f32::consts::PI / 180.0;
+/// Default [`ControllerConfig::max_target_rate`], rad/s: twice the fastest joint of the
+/// embedded library's clips (31° a frame at 30 fps, 16 rad/s). A blend between two rotations
+/// nearly opposite each other can flip its shortest path from one step to the next; its rate
+/// then reads 170 rad/s, and fed forward the motor drives the limb at that speed.
+pub const DEFAULT_MAX_TARGET_RATE: f32 = 32.0;
 
 /// Natural frequency of the tracking preset, Hz. Rapier's motors lag roughly as 1/frequency:
 /// with the root pinned, the walk's worst joint error measured 25° at 10 Hz, 15° at 25 Hz,
@@ -71,6 +90,8 @@ impl ControllerConfig {
             arms: g,
             legs: g,
             torque_limit: None,
+            max_target_angle: DEFAULT_MAX_TARGET_ANGLE,
+            max_target_rate: DEFAULT_MAX_TARGET_RATE,
         }
     }
 
@@ -81,6 +102,8 @@ impl ControllerConfig {
             arms: Gains::critical(RAGDOLL_ARMS_HZ),
             legs: Gains::critical(RAGDOLL_LEGS_HZ),
             torque_limit: None,
+            max_target_angle: DEFAULT_MAX_TARGET_ANGLE,
+            max_target_rate: DEFAULT_MAX_TARGET_RATE,
         }
     }
 
@@ -131,6 +154,8 @@ pub struct Controller {
     stiffness: [Vec3; BODY_COUNT],
     damping: [Vec3; BODY_COUNT],
     torque_limit: Option<f32>,
+    max_target_angle: f32,
+    max_target_rate: f32,
 }
 
 impl Controller {
@@ -141,13 +166,17 @@ impl Controller {
             stiffness: std::array::from_fn(|i| inertia[i] * config.gains(Body::ALL[i]).kp),
             damping: std::array::from_fn(|i| inertia[i] * config.gains(Body::ALL[i]).kd),
             torque_limit: config.torque_limit,
+            max_target_angle: config.max_target_angle,
+            max_target_rate: config.max_target_rate,
         }
     }
 
     /// Sets every joint motor of `world`'s ragdoll to track `target`'s local rotations (the
     /// pelvis' world rotation is not actuated: the root is free). With `velocity`, the target a
     /// moment `dt` later, the damping term tracks the target's joint rates too (feed-forward:
-    /// τ = I_eff (kp (q_t ⊖ q) + kd (ω_t − ω))) instead of braking every motion.
+    /// τ = I_eff (kp (q_t ⊖ q) + kd (ω_t − ω))) instead of braking every motion. Targets turn
+    /// at most [`ControllerConfig::max_target_angle`] from rest, and their rates are capped at
+    /// [`ControllerConfig::max_target_rate`].
     pub fn set_targets(&self, world: &mut World, target: &Pose, velocity: Option<(&Pose, f32)>) {
         self.drive(&mut world.state, &world.ragdoll, target, velocity);
     }
@@ -168,16 +197,18 @@ impl Controller {
             let Some(joint) = state.impulse_joints.get_mut(handle, true) else {
                 continue;
             };
-            let angles = motor_angles(target.rotations[i]);
+            let q = within_angle(target.rotations[i], self.max_target_angle);
+            let angles = motor_angles(q);
             // The motor's velocity term is the relative angular velocity along each
             // parent-frame axis: log(q_next q⁻¹) / dt.
             let rates = match velocity {
                 Some((next, dt)) if dt > 0.0 => {
-                    let mut dq = next.rotations[i] * target.rotations[i].inverse();
+                    let mut dq =
+                        within_angle(next.rotations[i], self.max_target_angle) * q.inverse();
                     if dq.w < 0.0 {
                         dq = -dq;
                     }
-                    dq.to_scaled_axis() / dt
+                    (dq.to_scaled_axis() / dt).clamp_length_max(self.max_target_rate)
                 }
                 _ => Vec3::ZERO,
             };
@@ -201,9 +232,37 @@ impl Controller {
     }
 }
 
+/// `q` (w ≥ 0) turned back about its own axis to at most `max` radians.
+fn within_angle(q: glam::Quat, max: f32) -> glam::Quat {
+    let q = if q.w < 0.0 { -q } else { q };
+    if 2.0 * q.w.min(1.0).acos() <= max {
+        return q;
+    }
+    glam::Quat::from_axis_angle(q.xyz().normalize_or(Vec3::X), max)
+}
+
 /// Per-axis motor angles of a local rotation as rapier measures them: 2·asin of the
 /// (w ≥ 0) quaternion's x, y, z.
 fn motor_angles(q: glam::Quat) -> Vec3 {
     let q = if q.w < 0.0 { -q } else { q };
     q.xyz().map(|s| 2.0 * s.clamp(-1.0, 1.0).asin())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Quat;
+
+    #[test]
+    fn targets_past_the_angle_cap_turn_back_about_their_own_axis() {
+        let max = DEFAULT_MAX_TARGET_ANGLE;
+        let axis = Vec3::new(0.3, -0.8, 0.5).normalize();
+        let far = Quat::from_axis_angle(axis, 178f32.to_radians());
+        let capped = within_angle(-far, max);
+        assert!((capped.angle_between(Quat::IDENTITY) - max).abs() < 1e-4);
+        assert!(capped.xyz().normalize().dot(axis) > 0.9999);
+        let near = Quat::from_axis_angle(axis, 1.0);
+        assert_eq!(within_angle(near, max), near);
+        assert_eq!(within_angle(-near, max), near);
+    }
 }

@@ -14,3 +14,8 @@ pub fn ease_in_out(u: f32) -> f32 {
 pub fn eased(from: &Pose, to: &Pose, u: f32) -> Pose {
     from.interpolate(to, ease_in_out(u))
 }
+
+/// [`eased`] for joint servo targets ([`Pose::interpolate_for_servos`]).
+pub fn eased_for_servos(from: &Pose, to: &Pose, u: f32) -> Pose {
+    from.interpolate_for_servos(to, ease_in_out(u))
+}

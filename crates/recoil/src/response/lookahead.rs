@@ -3,7 +3,7 @@
 //! fm − (fs − f); from fs on, the clip itself.
 
 use crate::motion::{Clip, Pose};
-use crate::response::blend::eased;
+use crate::response::blend::eased_for_servos;
 
 /// Lookahead targets toward one aligned clip. Frames are simulation frames after contact at
 /// `fps` (fractional), clip frames into `clip`.
@@ -22,12 +22,13 @@ pub struct Lookahead<'a> {
 }
 
 impl Lookahead<'_> {
-    /// The target pose at simulation frame `f` (fractional, after contact).
+    /// The target pose at simulation frame `f` (fractional, after contact), blended the way
+    /// the servos measure joint angles ([`eased_for_servos`]).
     pub fn target_at_frame(&self, f: f32) -> Pose {
         let clip_pose = self.clip.sample_frame(self.fm - (self.fs - f));
         // The ramp lasts until fs, and at least a window: a choice at (or before) the decision
         // instant must not yank the servos onto the clip within a frame.
         let span = (self.fs - self.decision).max(self.ramp_frames);
-        eased(&self.held, &clip_pose, (f - self.decision) / span)
+        eased_for_servos(&self.held, &clip_pose, (f - self.decision) / span)
     }
 }
