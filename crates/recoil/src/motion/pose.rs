@@ -53,21 +53,42 @@ impl Pose {
     /// Turns `self`'s rotations so that no body's world rotation turned more than `max_angle`
     /// (radians) since `previous` (parents first: each body's limit sees its parent's limited
     /// turn): a bound on how fast any body may turn between two output frames — what turns
-    /// faster is a pop, not motion. Bodies for which `free` is true keep their local rotation;
-    /// the root position is kept.
+    /// faster is a pop, not motion. Bodies for which `free` is true keep the world rotation
+    /// `self` gives them, however their parents were limited (a leg hangs from a lagging pelvis
+    /// the way the motion points it, not turned along: a fall's legs, carried by a pelvis held
+    /// upright, pointed a metre into the floor and the floor lift threw the body up); the root
+    /// position is kept.
     pub fn limit_turn(&mut self, previous: &Pose, max_angle: f32, free: impl Fn(Body) -> bool) {
-        let (mut was, mut now) = ([Quat::IDENTITY; BODY_COUNT], [Quat::IDENTITY; BODY_COUNT]);
+        let mut was = [Quat::IDENTITY; BODY_COUNT];
+        let mut now = [Quat::IDENTITY; BODY_COUNT];
+        // The world rotations `self` asks for, and whether a parent's limit moved a body's.
+        let mut goal = [Quat::IDENTITY; BODY_COUNT];
+        let mut carried = [false; BODY_COUNT];
         for b in Body::ALL {
             let i = b.index();
-            let parents = b.parent().map(|p| (was[p.index()], now[p.index()]));
-            let (parent_was, parent_now) = parents.unwrap_or((Quat::IDENTITY, Quat::IDENTITY));
+            let p = b.parent().map(|p| p.index());
+            let (parent_was, parent_now, parent_goal) = p
+                .map_or((Quat::IDENTITY, Quat::IDENTITY, Quat::IDENTITY), |p| {
+                    (was[p], now[p], goal[p])
+                });
+            let parent_carried = p.is_some_and(|p| carried[p]);
             was[i] = parent_was * previous.rotations[i];
+            goal[i] = parent_goal * self.rotations[i];
             let mut world = parent_now * self.rotations[i];
-            let angle = rotation_angle_between(was[i], world);
-            if angle > max_angle && !free(b) {
-                world = was[i].slerp(world, max_angle / angle).normalize();
-                self.rotations[i] = (parent_now.inverse() * world).normalize();
+            if free(b) {
+                if parent_carried {
+                    world = goal[i];
+                    self.rotations[i] = (parent_now.inverse() * world).normalize();
+                }
+            } else {
+                let angle = rotation_angle_between(was[i], world);
+                if angle > max_angle {
+                    world = was[i].slerp(world, max_angle / angle).normalize();
+                    self.rotations[i] = (parent_now.inverse() * world).normalize();
+                    carried[i] = true;
+                }
             }
+            carried[i] |= parent_carried && !free(b);
             now[i] = world;
         }
     }
@@ -191,5 +212,33 @@ mod tests {
         let before = small;
         small.limit_turn(&a, 10f32.to_radians(), |_| false);
         assert_eq!(small, before);
+    }
+
+    #[test]
+    fn a_free_leg_keeps_its_world_rotation_under_a_limited_pelvis() {
+        let a = Pose::identity(Vec3::ZERO);
+        let mut b = a;
+        // A fall: the pelvis pitches 80° at once and the leg swings forward along the ground.
+        b.rotations[Body::Pelvis.index()] = Quat::from_rotation_x(80f32.to_radians());
+        b.rotations[Body::ThighL.index()] = Quat::from_rotation_x(-70f32.to_radians());
+        b.rotations[Body::ShinL.index()] = Quat::from_rotation_x(0.3);
+        let legs = |body: Body| matches!(body, Body::ThighL | Body::ShinL | Body::FootL);
+        let mut limited = b;
+        limited.limit_turn(&a, 10f32.to_radians(), legs);
+        let (wb, wl) = (world(&b), world(&limited));
+        let pelvis = rotation_angle_between(wl[0], world(&a)[0]).to_degrees();
+        assert!((pelvis - 10.0).abs() < 1e-3, "the pelvis turned {pelvis}°");
+        for leg in [Body::ThighL, Body::ShinL, Body::FootL] {
+            let off = rotation_angle_between(wb[leg.index()], wl[leg.index()]);
+            assert!(
+                off < 1e-3,
+                "{leg:?} is {off} rad off the motion's world rotation"
+            );
+        }
+        assert_eq!(
+            limited.rotations[Body::ShinL.index()],
+            b.rotations[Body::ShinL.index()],
+            "below the first free body the local rotations stay"
+        );
     }
 }
