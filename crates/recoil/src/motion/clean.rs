@@ -101,7 +101,7 @@ pub struct CleanReport {
 }
 
 /// Limb joints, distal first within each limb, lifted out of the floor in this order.
-const LIMB_JOINTS: [Body; 8] = [
+pub const LIMB_JOINTS: [Body; 8] = [
     Body::ForearmL,
     Body::UpperArmL,
     Body::ForearmR,
@@ -110,6 +110,14 @@ const LIMB_JOINTS: [Body; 8] = [
     Body::ThighL,
     Body::ShinR,
     Body::ThighR,
+];
+
+/// The arms' joints of [`LIMB_JOINTS`] (the legs are the foot lock's).
+pub const ARM_JOINTS: [Body; 4] = [
+    Body::ForearmL,
+    Body::UpperArmL,
+    Body::ForearmR,
+    Body::UpperArmR,
 ];
 
 fn descendants(b: Body) -> impl Iterator<Item = Body> {
@@ -131,14 +139,21 @@ fn lowest_of(
         .fold(f32::INFINITY, f32::min)
 }
 
-/// Turns the limb joints of `pose` up (about their joint, toward +Y) just enough to bring
-/// each limb above `-floor_tolerance`, at most `max_limb_lift` each. Returns how many turned.
-fn lift_limbs(character: &Character, pose: &mut Pose, config: &CleanConfig) -> usize {
+/// Turns `joints` of `pose` (distal first within a limb) up, about the joint toward +Y, just
+/// enough to bring each one's limb above `-floor_tolerance` (m), at most `max_lift` (radians)
+/// each. Returns how many turned.
+pub fn lift_limbs(
+    character: &Character,
+    pose: &mut Pose,
+    joints: &[Body],
+    floor_tolerance: f32,
+    max_lift: f32,
+) -> usize {
     let mut lifted = 0;
-    for joint in LIMB_JOINTS {
+    for &joint in joints {
         let frames = forward_kinematics(character, pose);
         let low = lowest_of(character, &frames, descendants(joint));
-        if low >= -config.floor_tolerance {
+        if low >= -floor_tolerance {
             continue;
         }
         let t = frames[joint.index()];
@@ -162,9 +177,9 @@ fn lift_limbs(character: &Character, pose: &mut Pose, config: &CleanConfig) -> u
                 character,
                 &forward_kinematics(character, p),
                 descendants(joint),
-            ) >= -config.floor_tolerance
+            ) >= -floor_tolerance
         };
-        let (mut lo, mut hi) = (0.0, config.max_limb_lift);
+        let (mut lo, mut hi) = (0.0, max_lift);
         if clear(&turned(hi)) {
             for _ in 0..LIFT_STEPS {
                 let mid = 0.5 * (lo + hi);
@@ -265,7 +280,13 @@ pub fn clean_clip(
     let mut report = CleanReport::default();
     let mut poses: Vec<Pose> = clip.poses().to_vec();
     for p in &mut poses {
-        report.limb_lifts += lift_limbs(character, p, config);
+        report.limb_lifts += lift_limbs(
+            character,
+            p,
+            &LIMB_JOINTS,
+            config.floor_tolerance,
+            config.max_limb_lift,
+        );
     }
     for _ in 0..config.smooth_passes {
         let n = smooth_pops(character, &mut poses, config.max_turn);
@@ -366,7 +387,14 @@ mod tests {
             descendants(Body::UpperArmL),
         );
         assert!(before < -0.05, "{before}");
-        let n = lift_limbs(c, &mut pose, &CleanConfig::default());
+        let d = CleanConfig::default();
+        let n = lift_limbs(
+            c,
+            &mut pose,
+            &LIMB_JOINTS,
+            d.floor_tolerance,
+            d.max_limb_lift,
+        );
         let after = lowest_of(
             c,
             &forward_kinematics(c, &pose),

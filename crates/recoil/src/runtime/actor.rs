@@ -5,6 +5,7 @@
 //! the current bodies and velocities.
 
 use crate::character::{BODY_COUNT, Body, Character};
+use crate::motion::clean::{ARM_JOINTS, lift_limbs};
 use crate::motion::footlock::FootLocker;
 use crate::motion::heading::{ground_yaw, head_yaw};
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
@@ -588,13 +589,17 @@ impl Actor {
         self.ragdoll.set_kinematic_targets(state, &self.transforms);
     }
 
-    /// The output's last touches: the turn limit (`limit`, rad/s: none in the first instants
-    /// of a hit, so a hit is never slowed; legs exempt, the foot lock moves them), the foot
-    /// lock, and no shape under the floor (the simulation's contacts let shapes sink a
-    /// few centimetres in a hard landing; the output does not show it).
+    /// The output's last touches: arms turned up out of the floor, the turn limit (`limit`,
+    /// rad/s: none in the first instants of a hit, so a hit is never slowed; legs exempt, the
+    /// foot lock moves them), the foot lock, and no shape under the floor (the simulation's
+    /// contacts let shapes sink a few centimetres in a hard landing; the output does not show
+    /// it). The arm lift comes before the turn limit, which smooths it.
     fn set_output(&mut self, reactor: &Reactor, mut pose: Pose, dt: f32, limit: Option<f32>) {
         let c = &reactor.library.character;
         let config = &reactor.config;
+        if let (Some(tolerance), Some(max_lift)) = (config.floor_tolerance, config.max_arm_lift) {
+            lift_limbs(c, &mut pose, &ARM_JOINTS, tolerance, max_lift);
+        }
         if let Some(rate) = limit {
             let legs = |b: Body| {
                 crate::motion::ik::LEGS

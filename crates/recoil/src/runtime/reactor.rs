@@ -55,6 +55,10 @@ pub struct ReactorConfig {
     /// The output is raised so that no shape sinks deeper than this under the floor, m
     /// (none: as the motions and the simulation have it).
     pub floor_tolerance: Option<f32>,
+    /// Before that, an arm of the output under the floor turns up out of it, elbow then
+    /// shoulder, by at most this much each, radians (none: only the whole-body raise). See
+    /// [`DEFAULT_MAX_ARM_LIFT`].
+    pub max_arm_lift: Option<f32>,
     /// Fastest any joint of the output turns while the output is kinematic or blending (not
     /// while it shows the simulation), rad/s: a crossfade between a flailing simulation and a
     /// clip would otherwise pop ([`Pose::limit_turn`]).
@@ -103,6 +107,15 @@ pub struct ReactorConfig {
 
 /// Default [`ReactorConfig::floor_tolerance`], m.
 pub const DEFAULT_OUTPUT_FLOOR_TOLERANCE: f32 = 0.005;
+/// Default [`ReactorConfig::max_arm_lift`], radians: a quarter turn, enough to swing an arm
+/// pointing straight down under a lying body out to the floor. A blend from a lying
+/// simulation toward a lying clip swings the forearms round a shoulder a few centimetres off
+/// the floor and through it, and the whole-body raise then floated the body. In the crowd
+/// (100 actors, 10 s), actor-steps raised more than 20 cm, seeds 7 / 9 / 2: 627 / 562 / 401
+/// without the arm lift (97 % of them in blends, for a forearm), 364 / 159 / 212 with at most
+/// 60° (the library cleaning's [`crate::motion::clean::DEFAULT_MAX_LIMB_LIFT`]), 251 / 117 /
+/// 116 with 90°, 295 / 98 / 73 with 120°.
+pub const DEFAULT_MAX_ARM_LIFT: f32 = std::f32::consts::FRAC_PI_2;
 /// Default [`ReactorConfig::max_turn_rate`], rad/s: 18° per frame at 30 fps.
 pub const DEFAULT_MAX_TURN_RATE: f32 = 540.0 * std::f32::consts::PI / 180.0;
 /// Default [`ReactorConfig::max_simulated_turn_rate`], rad/s: 24° per frame at 30 fps.
@@ -172,6 +185,7 @@ impl Default for ReactorConfig {
             min_tail_s: DEFAULT_MIN_TAIL_S,
             foot_lock: Some(FootLockConfig::default()),
             floor_tolerance: Some(DEFAULT_OUTPUT_FLOOR_TOLERANCE),
+            max_arm_lift: Some(DEFAULT_MAX_ARM_LIFT),
             max_turn_rate: DEFAULT_MAX_TURN_RATE,
             max_simulated_turn_rate: DEFAULT_MAX_SIMULATED_TURN_RATE,
             free_hit_s: DEFAULT_FREE_HIT_S,
