@@ -272,8 +272,6 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// The runtime's crowd benchmark: N actors (walk and idle) on one stage, random throws and
-    /// pushes, stepped at 60 Hz as fast as the machine allows.
     /// The reaction-quality harness: a seeded set of hits from all around (walk and idle,
     /// balls and punches), each response judged from its motion (direction, give, foot
     /// slide, floor and self-penetration, pops, standing still, regret); with --clips (or a
@@ -300,6 +298,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The runtime's crowd benchmark: N actors (walk and idle) on one stage, random throws and
+    /// pushes, stepped at 60 Hz as fast as the machine allows.
     Crowd {
         /// Number of actors.
         #[arg(long, default_value_t = 100)]
@@ -323,7 +323,7 @@ enum Command {
     },
 }
 
-/// The scenario flags of `recoil simulate` and `recoil respond`.
+/// `recoil dataset`'s subcommands.
 #[derive(Subcommand)]
 enum DatasetCommand {
     /// Join shards (or runs of other seeds) into one file; refuses mismatched versions,
@@ -435,6 +435,7 @@ impl Choice {
     }
 }
 
+/// The scenario flags of `recoil simulate` and `recoil respond`.
 #[derive(clap::Args)]
 struct ScenarioArgs {
     /// Base motion: walk or idle.
