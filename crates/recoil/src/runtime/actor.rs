@@ -263,6 +263,8 @@ pub struct Actor {
     pub(crate) pending: Option<StrikerCopy>,
     /// Its feet's locks (applied to the output pose in every state).
     pub(crate) feet: FootLocker,
+    /// How far the output was raised whole out of the floor at the last step, m.
+    pub(crate) floor_raise: f32,
 }
 
 impl Actor {
@@ -274,6 +276,13 @@ impl Actor {
     /// Its state.
     pub fn state(&self) -> ActorState {
         self.state
+    }
+
+    /// How far its output was raised whole at the last step so that no shape sinks under the
+    /// floor ([`crate::runtime::ReactorConfig::floor_tolerance`]), m: a few centimetres after
+    /// a hard landing; more is a body held up off the floor by a limb swung through it.
+    pub fn floor_raise(&self) -> f32 {
+        self.floor_raise
     }
 
     /// Its pose at the end of the last step (root position, local rotations).
@@ -612,10 +621,12 @@ impl Actor {
             self.feet.apply(c, &mut pose, dt, lock);
         }
         self.set_pose(c, pose);
+        self.floor_raise = 0.0;
         if let Some(tolerance) = config.floor_tolerance {
             let low = c.lowest_point_of(&self.transforms);
             if low < -tolerance {
-                let lift = Vec3::Y * (-tolerance - low);
+                self.floor_raise = -tolerance - low;
+                let lift = Vec3::Y * self.floor_raise;
                 self.pose.root_position += lift;
                 for t in &mut self.transforms {
                     t.position += lift;

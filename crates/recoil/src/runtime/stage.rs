@@ -377,6 +377,7 @@ impl Stage {
             foresight: None,
             pending: None,
             feet: Default::default(),
+            floor_raise: 0.0,
             contact_impulse: 0.0,
         });
         id

@@ -47,6 +47,9 @@ pub const DEFAULT_PUSH_SHARE: f32 = 0.25;
 pub const DEFAULT_SPACING: f32 = 5.0;
 /// Default share of the hit rate for actors already reacting.
 pub const DEFAULT_REHIT_SHARE: f32 = 0.3;
+/// An output raised whole by more than this is floating ([`CrowdReport::float_frames`]), m:
+/// a hard landing sinks a shape a few centimetres.
+pub const FLOAT_RAISE_M: f32 = 0.2;
 /// Push impulses drawn, N·s (a punch or a shove: the trunk bodies weigh 5–12 kg).
 pub const PUSH_IMPULSE_NS: std::ops::Range<f32> = 15.0..45.0;
 /// The bodies pushes land on.
@@ -97,6 +100,9 @@ pub struct CrowdReport {
     pub physics_ms_per_actor_s: f64,
     /// Share of actor-frames spent reacting (not on the base motion).
     pub reacting_share: f64,
+    /// Actor-frames whose output was raised whole by more than [`FLOAT_RAISE_M`]: a body held
+    /// up off the floor by a limb swung through it (see [`crate::runtime::Actor::floor_raise`]).
+    pub float_frames: u64,
     /// FNV-1a over every actor's pose bits every frame.
     pub pose_hash: String,
 }
@@ -148,6 +154,7 @@ pub fn crowd(
     let mut nan = vec![false; config.actors];
     let mut exploded = vec![false; config.actors];
     let mut reacting = 0u64;
+    let mut floats = 0u64;
     let start = Instant::now();
     for _ in 0..frames {
         let t = Instant::now();
@@ -193,6 +200,7 @@ pub fn crowd(
             nan[k] |= !finite;
             exploded[k] |= !calm;
             reacting += u64::from(a.state() != crate::runtime::ActorState::Mocap);
+            floats += u64::from(a.floor_raise() > FLOAT_RAISE_M);
         }
         hash.write(&stage.pose_hash().to_le_bytes());
         progress();
@@ -214,6 +222,7 @@ pub fn crowd(
         hit_ms_p50: quantile(&hit_ms, 0.5),
         hit_ms_p99: quantile(&hit_ms, 0.99),
         physics_ms_per_actor_s: (wall * 1000.0 - decisions_ms).max(0.0) / actor_s,
+        float_frames: floats,
         reacting_share: reacting as f64 / (frames as f64 * config.actors as f64).max(1.0),
         pose_hash: format!("{:016x}", hash.finish()),
     })

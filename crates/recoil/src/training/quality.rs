@@ -45,6 +45,9 @@ pub const STRONG_HIT_NS: f32 = 25.0;
 pub const POP_FROM_S: f32 = 0.1;
 /// *Stands as if not hit* looks this long after contact, s.
 pub const STILL_WINDOW_S: f32 = 1.5;
+/// A lying body *hovers* when its lowest shape point stays above the floor this long, s (a
+/// fall's last instants before landing are shorter).
+pub const HOVER_WINDOW_S: f32 = 0.2;
 /// Pelvis and feet slower than this are "still", m/s.
 pub const STILL_SPEED: f32 = 0.15;
 /// Pairs of bodies that overlap by more than this in the rest pose are not checked for
@@ -86,6 +89,8 @@ pub mod targets {
     pub const REGRET_MEDIAN: f64 = 0.02;
     /// See [`REGRET_MEDIAN`].
     pub const REGRET_P95: f64 = 0.10;
+    /// A lying body's hover ([`super::hover`]), p95, m.
+    pub const HOVER_P95_M: f64 = 0.05;
     /// Library clips: lowest shape point, m.
     pub const CLIP_LOWEST_M: f32 = -0.02;
     /// Library clips: largest per-frame turn, degrees.
@@ -385,6 +390,10 @@ pub struct ResponseQuality {
     pub lowest_state: Option<&'static str>,
     /// Longest span with pelvis and feet still within 1.5 s of contact, s.
     pub still_s: f32,
+    /// How high a lying body stays off the floor after contact ([`hover`]), m, and the
+    /// actor's state where that span starts.
+    pub hover_m: f32,
+    pub hover_state: Option<&'static str>,
     /// Seconds of output motion after contact.
     pub seconds: f32,
 }
@@ -441,6 +450,8 @@ pub fn judge(
         self_penetration_state: None,
         lowest_state: None,
         still_s: 0.0,
+        hover_m: 0.0,
+        hover_state: None,
         seconds: 0.0,
     };
     if q.missed {
@@ -492,8 +503,49 @@ pub fn judge(
         }
     }
     q.still_s = longest_still(&frames, fps, b, at(STILL_WINDOW_S) + 1);
+    let window = ((HOVER_WINDOW_S * fps).round() as usize).max(1);
+    let (hover_m, hover_frame) = hover(
+        character,
+        &frames,
+        b,
+        window,
+        crate::runtime::reactor::DEFAULT_LYING_PELVIS_HEIGHT,
+    );
+    q.hover_m = hover_m;
+    q.hover_state = (hover_m > 0.0).then(|| state(hover_frame)).flatten();
     q.seconds = (n - b) as f32 / fps;
     q
+}
+
+/// How high a lying body stays off the floor: over every span of `window` frames of
+/// `frames[from..]` in which the pelvis stays lower than `lying` (m), the lowest shape point's
+/// lowest; the largest of those, m (0 if none is above the floor), and the span's first frame.
+/// A body lying on the floor touches it; one held up is floating (the output raised whole over
+/// a limb swung under the floor).
+pub fn hover(
+    character: &Character,
+    frames: &[[BodyTransform; BODY_COUNT]],
+    from: usize,
+    window: usize,
+    lying: f32,
+) -> (f32, usize) {
+    let lows: Vec<Option<f32>> = frames
+        .iter()
+        .skip(from)
+        .map(|f| (f[Body::Pelvis.index()].position.y < lying).then(|| character.lowest_point_of(f)))
+        .collect();
+    let mut best = (0.0, from);
+    for (k, span) in lows.windows(window.max(1)).enumerate() {
+        let held = span
+            .iter()
+            .try_fold(f32::INFINITY, |m, low| low.map(|l| m.min(l)));
+        if let Some(h) = held
+            && h > best.0
+        {
+            best = (h, from + k);
+        }
+    }
+    best
 }
 
 /// The hit's horizontal push direction (unit): a ball's velocity over the frame before
@@ -631,6 +683,7 @@ pub struct QualitySummary {
     pub self_penetration_p95_m: f64,
     pub turn_p90_deg: f64,
     pub still_p95_s: f64,
+    pub hover_p95_m: f64,
     pub regret_median: f64,
     pub regret_p95: f64,
     /// Each target: (name, value, target, holds).
@@ -693,6 +746,7 @@ pub fn summarise(rows: &[ResponseQuality]) -> QualitySummary {
         self_penetration_p95_m: quantile(&values(&|r| r.motion.self_penetration_m as f64), 0.95),
         turn_p90_deg: quantile(&values(&|r| r.motion.max_turn_deg as f64), 0.9),
         still_p95_s: quantile(&values(&|r| r.still_s as f64), 0.95),
+        hover_p95_m: quantile(&values(&|r| r.hover_m as f64), 0.95),
         regret_median: quantile(&regrets, 0.5),
         regret_p95: quantile(&regrets, 0.95),
         targets: Vec::new(),
@@ -735,6 +789,11 @@ pub fn summarise(rows: &[ResponseQuality]) -> QualitySummary {
             s.still_p95_s,
             targets::STILL_P95_S,
         ),
+        at_most(
+            "lying body off the floor p95, m",
+            s.hover_p95_m,
+            targets::HOVER_P95_M,
+        ),
         at_most("regret median", s.regret_median, targets::REGRET_MEDIAN),
         at_most("regret p95", s.regret_p95, targets::REGRET_P95),
     ];
@@ -756,6 +815,7 @@ pub fn failures(row: &ResponseQuality) -> usize {
         f64::from(row.motion.self_penetration_m) > targets::SELF_PENETRATION_P95_M,
         f64::from(row.motion.max_turn_deg) > targets::TURN_P90_DEG,
         f64::from(row.still_s) > targets::STILL_P95_S,
+        f64::from(row.hover_m) > targets::HOVER_P95_M,
         row.regret
             .is_some_and(|r| f64::from(r) > targets::REGRET_P95),
     ]
@@ -910,6 +970,39 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A body lying on the floor does not hover; held 10 cm up for longer than the window, it
+    /// does, by 10 cm; a fall's last instants above the floor (shorter) do not count.
+    #[test]
+    fn a_lying_body_held_off_the_floor_hovers() {
+        let lib = crate::Library::embedded().unwrap();
+        let c = &lib.character;
+        let mut lying = c.rest_pose();
+        lying.rotations[0] = glam::Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2);
+        lying.root_position.y -= c.lowest_point(&lying);
+        let at = |h: f32| {
+            let mut p = lying;
+            p.root_position.y += h;
+            forward_kinematics(c, &p)
+        };
+        let window = 6;
+        let on_floor: Vec<_> = (0..20).map(|_| at(0.0)).collect();
+        assert!(hover(c, &on_floor, 0, window, 0.45).0.abs() < 1e-4);
+        let mut held = on_floor.clone();
+        for f in held.iter_mut().skip(5).take(8) {
+            *f = at(0.1);
+        }
+        let (h, from) = hover(c, &held, 0, window, 0.45);
+        assert!(
+            (h - 0.1).abs() < 1e-4 && (5..=7).contains(&from),
+            "{h} from {from}"
+        );
+        let mut landing = on_floor.clone();
+        for f in landing.iter_mut().take(4) {
+            *f = at(0.1);
+        }
+        assert!(hover(c, &landing, 0, window, 0.45).0 < 1e-4);
+    }
 
     #[test]
     fn a_measure_equal_to_its_target_in_f32_meets_it() {
