@@ -128,8 +128,8 @@ pub struct SvmModel {
 
 /// The support vectors as one dense row-major matrix and the pairwise coefficients beside
 /// them, both stored in f32 and multiplied in f64, for prediction. LIBSVM's sparse dot products
-/// cost 87 µs per prediction on 2773 support vectors × 20 terms, dense ones a fraction of that
-/// (`cargo bench --bench classify`). f32 storage halves what a prediction reads (the shipped
+/// cost 87 µs per prediction on an earlier model of 2773 support vectors × 20 terms, dense ones
+/// a fraction of that (`cargo bench --bench classify`). f32 storage halves what a prediction reads (the shipped
 /// model: 3814 vectors × (20 terms + 17 coefficients), 1.13 → 0.56 MB), which is what a
 /// decision pays for when the model has left the cache: `recoil bench`'s first prediction
 /// after the exhaustive search took 0.2 ms in f64 against 0.08 ms warm. The sums are
