@@ -60,9 +60,10 @@ pub struct ControllerConfig {
 /// mirrored dive roll asked the shoulder for 178° and the forearm went 41 m/s.
 pub const DEFAULT_MAX_TARGET_ANGLE: f32 = 160.0 * std::f32::consts::PI / 180.0;
 /// Default [`ControllerConfig::max_target_rate`], rad/s: twice the fastest joint of the
-/// embedded library's clips (31° a frame at 30 fps, 16 rad/s). A blend between two rotations
-/// nearly opposite each other can flip its shortest path from one step to the next; its rate
-/// then reads 170 rad/s, and fed forward the motor drives the limb at that speed.
+/// embedded library's clips (31° a frame at 30 fps, 16 rad/s): a guard on what is fed forward.
+/// A target path that jumps reads as a huge rate, and the motor drives the limb at it: the
+/// lookahead's ramp along the nearer arc between two nearly opposite rotations (before
+/// [`crate::motion::Pose::interpolate_for_servos`]) swapped arcs and read 232 rad/s.
 pub const DEFAULT_MAX_TARGET_RATE: f32 = 32.0;
 
 /// Natural frequency of the tracking preset, Hz. Rapier's motors lag roughly as 1/frequency:
