@@ -113,12 +113,7 @@ pub const LIMB_JOINTS: [Body; 8] = [
 ];
 
 /// The arms' joints of [`LIMB_JOINTS`] (the legs are the foot lock's).
-pub const ARM_JOINTS: [Body; 4] = [
-    Body::ForearmL,
-    Body::UpperArmL,
-    Body::ForearmR,
-    Body::UpperArmR,
-];
+pub const ARM_JOINTS: &[Body] = LIMB_JOINTS.split_at(4).0;
 
 fn descendants(b: Body) -> impl Iterator<Item = Body> {
     Body::ALL
@@ -150,8 +145,10 @@ pub fn lift_limbs(
     max_lift: f32,
 ) -> usize {
     let mut lifted = 0;
+    // The pose's body frames: recomputed only after a joint turns (an output above the floor,
+    // every frame of a game, costs one forward kinematics).
+    let mut frames = forward_kinematics(character, pose);
     for &joint in joints {
-        let frames = forward_kinematics(character, pose);
         let low = lowest_of(character, &frames, descendants(joint));
         if low >= -floor_tolerance {
             continue;
@@ -191,6 +188,7 @@ pub fn lift_limbs(
             }
         }
         *pose = turned(hi);
+        frames = forward_kinematics(character, pose);
         lifted += 1;
     }
     lifted

@@ -607,7 +607,7 @@ impl Actor {
         let c = &reactor.library.character;
         let config = &reactor.config;
         if let (Some(tolerance), Some(max_lift)) = (config.floor_tolerance, config.max_arm_lift) {
-            lift_limbs(c, &mut pose, &ARM_JOINTS, tolerance, max_lift);
+            lift_limbs(c, &mut pose, ARM_JOINTS, tolerance, max_lift);
         }
         if let Some(rate) = limit {
             let legs = |b: Body| {
