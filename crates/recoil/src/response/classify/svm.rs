@@ -127,14 +127,15 @@ pub struct SvmModel {
 }
 
 /// The support vectors as one dense row-major matrix and the pairwise coefficients beside
-/// them, both stored in f32 and multiplied in f64, for prediction. LIBSVM's sparse dot products
+/// them, both stored in f32, for prediction. LIBSVM's sparse dot products
 /// cost 87 µs per prediction on an earlier model of 2773 support vectors × 20 terms, dense ones
 /// a fraction of that (`cargo bench --bench classify`). f32 storage halves what a prediction reads (the shipped
 /// model: 3814 vectors × (20 terms + 17 coefficients), 1.13 → 0.56 MB), which is what a
 /// decision pays for when the model has left the cache: `recoil bench`'s first prediction
 /// after the exhaustive search took 0.2 ms in f64 against 0.08 ms warm. The sums are
-/// LIBSVM's (`svm_predict_values`) on inputs rounded to f32 (relative 6e-8); the votes are
-/// tested equal to LIBSVM's.
+/// LIBSVM's (`svm_predict_values`) on inputs rounded to f32 (relative 6e-8), the kernel's dot
+/// products summed in f32 and the pairwise sums in f64; the votes are tested equal to
+/// LIBSVM's.
 #[derive(Clone, Debug)]
 struct Dense {
     terms: usize,
@@ -424,26 +425,34 @@ impl SvmModel {
 /// shipped model: 114 µs per prediction with one running sum, 62 µs with 4 lanes, 55 µs with 8.
 const DOT_LANES: usize = 8;
 
-/// The dot product of `a` (widened to f64) and `b` (the shorter's length), summed in
+/// What [`dot`] sums in: f32 for the kernel's dot products (20 terms of standardised
+/// features), f64 for the pairwise sums (hundreds of kernel values that cancel).
+trait Lane:
+    Copy + Default + From<f32> + std::ops::Add<Output = Self> + std::ops::Mul<Output = Self>
+{
+}
+impl Lane for f32 {}
+impl Lane for f64 {}
+
+/// The dot product of `a` (widened to `T`) and `b` (the shorter's length), summed in
 /// [`DOT_LANES`] interleaved partial sums. Its rounding differs from LIBSVM's running sum in the
 /// last bits only; the votes are tested equal to LIBSVM's.
-fn dot(a: &[f32], b: &[f64]) -> f64 {
+fn dot<T: Lane>(a: &[f32], b: &[T]) -> T {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; DOT_LANES];
+    let mut acc = [T::default(); DOT_LANES];
     let (ca, cb) = (a.chunks_exact(DOT_LANES), b.chunks_exact(DOT_LANES));
-    let tail: f64 = ca
+    let tail = ca
         .remainder()
         .iter()
         .zip(cb.remainder())
-        .map(|(&x, y)| f64::from(x) * y)
-        .sum();
+        .fold(T::default(), |s, (&x, &y)| s + T::from(x) * y);
     for (x, y) in ca.zip(cb) {
         for l in 0..DOT_LANES {
-            acc[l] += f64::from(x[l]) * y[l];
+            acc[l] = acc[l] + T::from(x[l]) * y[l];
         }
     }
-    acc.iter().sum::<f64>() + tail
+    acc.iter().fold(T::default(), |s, &v| s + v) + tail
 }
 
 /// (entry, votes) for classes with votes, most first, ties in the model's class order.
@@ -476,9 +485,12 @@ impl Classifier for SvmModel {
         }
         let d = &self.dense;
         let (gamma, coef0, degree) = (m.param.gamma, m.param.coef0, m.param.degree);
+        // The standardised terms are f32 values (`Standardiser::apply`), so the kernel's dot
+        // products run in f32: 61.5 → 54.4 µs per prediction (`cargo bench --bench classify`).
+        let z: Vec<f32> = z.iter().map(|&t| t as f32).collect();
         let kvalue: Vec<f64> =
             d.sv.chunks_exact(d.terms.max(1))
-                .map(|row| (gamma * dot(row, &z) + coef0).powi(degree))
+                .map(|row| (gamma * f64::from(dot(row, &z)) + coef0).powi(degree))
                 .collect();
         let mut votes = vec![0u32; n];
         let mut p = 0;
