@@ -660,3 +660,73 @@ fn a_blend_between_bodies_lying_face_up_and_face_down_rolls_instead_of_standing_
         GroundTransform::between(anchor(&a), anchor(&b))
     );
 }
+
+#[test]
+fn settings_outside_their_ranges_are_typed_errors_naming_the_setting() {
+    use recoil::physics::ScenarioError;
+    let library = reactor().library.clone();
+    let build = |config: ReactorConfig| {
+        Reactor::new(
+            library.clone(),
+            Box::new(DefaultSelector::new(1).unwrap()),
+            config,
+        )
+        .map(|_| ())
+    };
+    let field = |e: &ScenarioError| match e {
+        ScenarioError::NotFinite { field, .. } | ScenarioError::OutOfRange { field, .. } => *field,
+        other => panic!("not a range error: {other}"),
+    };
+    let d = ReactorConfig::default;
+    let mut cases: Vec<(ReactorConfig, &str, &str)> = Vec::new();
+    let mut c = d();
+    c.physics.rate_hz = 0.0;
+    cases.push((c, "physics", "rate_hz"));
+    let mut c = d();
+    c.foresight_physics.solver_iterations = 0;
+    cases.push((c, "foresight_physics", "solver_iterations"));
+    let mut c = d();
+    c.physics.gravity.y = f32::NEG_INFINITY;
+    cases.push((c, "physics", "gravity"));
+    let mut c = d();
+    c.pass1_gains.arms.kp = f32::NAN;
+    cases.push((c, "pass1_gains", "kp"));
+    let mut c = d();
+    c.lookahead_gains.max_target_angle = 4.0;
+    cases.push((c, "lookahead_gains", "max_target_angle"));
+    let mut c = d();
+    c.search.grid_step = 0;
+    cases.push((c, "search", "grid_step"));
+    let mut c = d();
+    c.foot_lock.as_mut().unwrap().release_s = -1.0;
+    cases.push((c, "foot_lock", "release_s"));
+    let mut c = d();
+    c.features.slices_s = vec![0.0, 0.1, 0.5];
+    cases.push((c, "features", "slices_s"));
+    let mut c = d();
+    c.decision_s = f32::NAN;
+    cases.push((c, "reactor", "decision_s"));
+    let mut c = d();
+    c.search_span_s = 1e9;
+    cases.push((c, "reactor", "search_span_s"));
+    let mut c = d();
+    c.max_substeps = 0;
+    cases.push((c, "reactor", "max_substeps"));
+    let mut c = d();
+    c.ball_lifetime_s = f32::INFINITY;
+    cases.push((c, "reactor", "ball_lifetime_s"));
+    for (config, want_section, want_field) in cases {
+        match build(config) {
+            Err(RuntimeError::Config { section, source }) => {
+                assert_eq!((section, field(&source)), (want_section, want_field));
+                let text = RuntimeError::Config { section, source }.to_string();
+                assert!(text.contains(want_field), "{text}");
+            }
+            other => panic!("{want_section}.{want_field}: {other:?}"),
+        }
+    }
+    let mut c = d();
+    c.window.frame_weights[0] = f32::NAN;
+    assert!(matches!(build(c), Err(RuntimeError::Align(_))));
+    assert!(build(d()).is_ok());
+}

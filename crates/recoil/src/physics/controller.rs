@@ -10,10 +10,14 @@
 
 use crate::character::{BODY_COUNT, Body, Character};
 use crate::motion::{Pose, forward_kinematics};
+use crate::physics::impact::{
+    SETTING_ANGLE_RANGE, SETTING_TURN_RATE_RANGE, ScenarioError, check_range,
+};
 use crate::physics::ragdoll::{Ragdoll, World, WorldState};
 use glam::{Mat3, Vec3};
 use rapier3d::prelude::{JointAxis, MotorModel};
 use serde::Serialize;
+use std::ops::RangeInclusive;
 
 /// PD gains of a joint group: `kp` in 1/s², `kd` in 1/s (they multiply I_eff in kg·m²).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -82,7 +86,34 @@ pub const RAGDOLL_ARMS_HZ: f32 = 3.0;
 /// See [`RAGDOLL_SPINE_HZ`].
 pub const RAGDOLL_LEGS_HZ: f32 = 8.0;
 
+/// Valid servo gains: kp in 1/s², kd in 1/s (the tracking gains are ≈ 6.3e4 and 500).
+pub const GAIN_RANGE: RangeInclusive<f32> = 0.0..=1.0e7;
+/// Valid [`ControllerConfig::torque_limit`], N·m.
+pub const TORQUE_LIMIT_RANGE: RangeInclusive<f32> = 0.0..=1.0e6;
+
 impl ControllerConfig {
+    /// Every field finite and inside its range ([`GAIN_RANGE`], [`TORQUE_LIMIT_RANGE`], target
+    /// angles up to a half turn).
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        for g in [self.spine, self.arms, self.legs] {
+            check_range("kp", g.kp, &GAIN_RANGE)?;
+            check_range("kd", g.kd, &GAIN_RANGE)?;
+        }
+        if let Some(t) = self.torque_limit {
+            check_range("torque_limit", t, &TORQUE_LIMIT_RANGE)?;
+        }
+        check_range(
+            "max_target_angle",
+            self.max_target_angle,
+            &SETTING_ANGLE_RANGE,
+        )?;
+        check_range(
+            "max_target_rate",
+            self.max_target_rate,
+            &SETTING_TURN_RATE_RANGE,
+        )
+    }
+
     /// Tracking gains: every group critically damped at [`TRACKING_HZ`].
     pub fn tracking() -> ControllerConfig {
         let g = Gains::critical(TRACKING_HZ);

@@ -79,6 +79,17 @@ pub struct Ball {
     pub target: Body,
 }
 
+/// Valid durations of a setting, s.
+pub const SETTING_SECONDS_RANGE: RangeInclusive<f32> = 0.0..=60.0;
+/// Valid iteration, substep and step counts of a setting (0 where a setting allows none).
+pub const SETTING_COUNT_RANGE: RangeInclusive<f32> = 0.0..=1000.0;
+/// Valid angles of a setting, radians (at most a half turn).
+pub const SETTING_ANGLE_RANGE: RangeInclusive<f32> = 0.0..=std::f32::consts::PI;
+/// Valid rates of turn of a setting, rad/s.
+pub const SETTING_TURN_RATE_RANGE: RangeInclusive<f32> = 0.0..=1.0e4;
+/// Valid lengths and heights of a setting, m.
+pub const SETTING_LENGTH_RANGE: RangeInclusive<f32> = 0.0..=10.0;
+
 /// `value` is finite and inside `range`, or the typed error naming `field` (the one range
 /// check every input of the library goes through).
 pub fn check_range(
@@ -98,6 +109,15 @@ pub fn check_range(
         });
     }
     Ok(())
+}
+
+/// [`check_range`] for a count.
+pub fn check_count(
+    field: &'static str,
+    value: usize,
+    range: &RangeInclusive<f32>,
+) -> Result<(), ScenarioError> {
+    check_range(field, value as f32, range)
 }
 
 impl Ball {

@@ -9,8 +9,13 @@
 
 use crate::character::{BODY_COUNT, Body, Character, Shape};
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
+use crate::physics::impact::{
+    SETTING_ANGLE_RANGE, SETTING_COUNT_RANGE, SETTING_SECONDS_RANGE, ScenarioError, check_count,
+    check_range,
+};
 use glam::{Quat, Vec3};
 use rapier3d::prelude::*;
+use std::ops::RangeInclusive;
 
 /// Collision group of ragdoll bodies.
 pub const GROUP_RAGDOLL: Group = Group::GROUP_1;
@@ -380,7 +385,58 @@ impl World {
     }
 }
 
+/// Valid [`PhysicsConfig::rate_hz`], Hz.
+pub const RATE_RANGE_HZ: RangeInclusive<f32> = 10.0..=2000.0;
+/// Valid components of [`PhysicsConfig::gravity`], m/s².
+pub const GRAVITY_RANGE: RangeInclusive<f32> = -100.0..=100.0;
+/// Valid friction coefficients.
+pub const FRICTION_RANGE: RangeInclusive<f32> = 0.0..=10.0;
+/// Valid restitution coefficients.
+pub const RESTITUTION_RANGE: RangeInclusive<f32> = 0.0..=1.0;
+
 impl PhysicsConfig {
+    /// Every field finite and inside its range ([`RATE_RANGE_HZ`], [`GRAVITY_RANGE`],
+    /// [`FRICTION_RANGE`], [`RESTITUTION_RANGE`], at least one solver iteration of each kind).
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        check_range("rate_hz", self.rate_hz, &RATE_RANGE_HZ)?;
+        for g in self.gravity.to_array() {
+            check_range("gravity", g, &GRAVITY_RANGE)?;
+        }
+        check_range("ground_friction", self.ground_friction, &FRICTION_RANGE)?;
+        check_range("body_friction", self.body_friction, &FRICTION_RANGE)?;
+        check_range(
+            "ground_restitution",
+            self.ground_restitution,
+            &RESTITUTION_RANGE,
+        )?;
+        check_range(
+            "body_restitution",
+            self.body_restitution,
+            &RESTITUTION_RANGE,
+        )?;
+        let iterations = 1.0..=*SETTING_COUNT_RANGE.end();
+        check_count("solver_iterations", self.solver_iterations, &iterations)?;
+        check_count(
+            "internal_pgs_iterations",
+            self.internal_pgs_iterations,
+            &iterations,
+        )?;
+        check_count(
+            "impact_substeps",
+            self.impact_substeps,
+            &SETTING_COUNT_RANGE,
+        )?;
+        check_range(
+            "impact_substeps_s",
+            self.impact_substeps_s,
+            &SETTING_SECONDS_RANGE,
+        )?;
+        if let Some(m) = self.limit_margin {
+            check_range("limit_margin", m, &SETTING_ANGLE_RANGE)?;
+        }
+        Ok(())
+    }
+
     /// The extra solver substeps of a character `since_contact` s after a hit.
     pub fn impact_substeps_at(&self, since_contact: f32) -> usize {
         if since_contact <= self.impact_substeps_s {

@@ -84,13 +84,29 @@ impl Default for WindowConfig {
     }
 }
 
+/// Largest valid [`WindowConfig::window`], frames.
+pub const MAX_WINDOW: usize = 1000;
+
 impl WindowConfig {
-    fn validate(&self) -> Result<(), AlignError> {
-        if self.window == 0 || self.frame_weights.len() != self.window {
+    /// A window of 1 to [`MAX_WINDOW`] frames, one weight per frame, every weight finite and
+    /// not negative.
+    pub fn validate(&self) -> Result<(), AlignError> {
+        if self.window == 0 || self.window > MAX_WINDOW || self.frame_weights.len() != self.window {
             return Err(AlignError::BadWindow(format!(
                 "window {}, {} weights",
                 self.window,
                 self.frame_weights.len()
+            )));
+        }
+        let weights = self.frame_weights.iter().chain(
+            self.position_weights
+                .iter()
+                .chain(&self.angle_weights)
+                .chain(&self.velocity_weights),
+        );
+        if let Some(w) = weights.copied().find(|w| !(w.is_finite() && *w >= 0.0)) {
+            return Err(AlignError::BadWindow(format!(
+                "weight {w} (every weight must be finite and not negative)"
             )));
         }
         Ok(())

@@ -67,6 +67,14 @@ use crate::response::features::FeatureError;
 pub enum RuntimeError {
     #[error(transparent)]
     Input(#[from] ScenarioError),
+    /// A [`ReactorConfig`] setting outside its range; `section` names the part of the config
+    /// (`physics`, `foresight_physics`, `pass1_gains`, `lookahead_gains`, `search`,
+    /// `foot_lock`, `features` or `reactor` for its own fields).
+    #[error("reactor setting in {section}: {source}")]
+    Config {
+        section: &'static str,
+        source: ScenarioError,
+    },
     #[error("no actor with id {0} on this stage")]
     UnknownActor(u32),
     #[error("the stage already holds {0} actors, the most it allows")]

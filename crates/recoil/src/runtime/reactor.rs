@@ -7,6 +7,10 @@ use crate::library::{BaseKind, Library};
 use crate::motion::footlock::FootLockConfig;
 use crate::motion::{Clip, Pose};
 use crate::physics::controller::{Controller, ControllerConfig};
+use crate::physics::impact::{
+    SETTING_ANGLE_RANGE, SETTING_COUNT_RANGE, SETTING_LENGTH_RANGE, SETTING_SECONDS_RANGE,
+    SETTING_TURN_RATE_RANGE, ScenarioError, check_count, check_range,
+};
 use crate::physics::ragdoll::PhysicsConfig;
 use crate::physics::track::{Track, TrackFrame};
 use crate::response::align::{
@@ -19,6 +23,7 @@ use crate::response::select::Selector;
 use crate::runtime::RuntimeError;
 use crate::runtime::foresight::Foresight;
 use serde::Serialize;
+use std::ops::RangeInclusive;
 use std::time::Instant;
 
 /// Settings of the runtime. Every field is a named, documented default below.
@@ -168,6 +173,120 @@ pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 6;
 /// search's p95 regret rose from 5.2 % to 15.7 %; a look-ahead at 240 Hz beside a 120 Hz stage
 /// (both 480 Hz substeps) gave `recoil quality` no better responses than 120 Hz both.
 pub const DEFAULT_FORESIGHT_RATE_HZ: f32 = crate::physics::ragdoll::DEFAULT_RATE_HZ;
+
+/// Valid [`ReactorConfig::search_span_s`] and [`ReactorConfig::decision_s`], s: every
+/// decision simulates the span ahead (and keeps its track), so its length bounds a decision's
+/// cost and memory.
+pub const SEARCH_SPAN_RANGE_S: RangeInclusive<f32> = 0.0..=5.0;
+/// Valid [`ReactorConfig::hit_impulse_ns`], N·s.
+pub const HIT_IMPULSE_RANGE_NS: RangeInclusive<f32> = 0.0..=1.0e4;
+/// Valid [`ReactorConfig::min_hit_speed`], m/s.
+pub const MIN_HIT_SPEED_RANGE: RangeInclusive<f32> = 0.0..=200.0;
+/// Valid foot-lock shares ([`FootLockConfig::max_stretch`], [`FootLockConfig::min_hip_height`]).
+pub const FOOT_LOCK_SHARE_RANGE: RangeInclusive<f32> = 0.0..=10.0;
+
+impl ReactorConfig {
+    /// Every setting finite and inside its range: the ranges above, [`PhysicsConfig::validate`],
+    /// [`ControllerConfig::validate`], [`WindowConfig::validate`] and the `SETTING_*` ranges
+    /// of [`crate::physics::impact`]; every feature slice between contact and the decision;
+    /// at least one physics step per `step` call. [`Reactor::new`] calls it.
+    pub fn validate(&self) -> Result<(), RuntimeError> {
+        let section = |section| move |source| RuntimeError::Config { section, source };
+        self.physics.validate().map_err(section("physics"))?;
+        self.foresight_physics
+            .validate()
+            .map_err(section("foresight_physics"))?;
+        self.pass1_gains
+            .validate()
+            .map_err(section("pass1_gains"))?;
+        self.lookahead_gains
+            .validate()
+            .map_err(section("lookahead_gains"))?;
+        self.window.validate()?;
+        self.validate_search().map_err(section("search"))?;
+        if let Some(lock) = &self.foot_lock {
+            validate_foot_lock(lock).map_err(section("foot_lock"))?;
+        }
+        self.validate_own().map_err(section("reactor"))?;
+        let decided = 0.0..=self.decision_s;
+        for &s in &self.features.slices_s {
+            check_range("slices_s", s, &decided).map_err(section("features"))?;
+        }
+        Ok(())
+    }
+
+    fn validate_search(&self) -> Result<(), ScenarioError> {
+        let s = &self.search;
+        let at_least_one = 1.0..=*SETTING_COUNT_RANGE.end();
+        check_count("grid_step", s.grid_step, &at_least_one)?;
+        check_count("grid_stride", s.grid_stride, &at_least_one)?;
+        check_count("patience", s.patience, &at_least_one)?;
+        check_count("refined_starts", s.refined_starts, &SETTING_COUNT_RANGE)?;
+        check_count("bfgs_iterations", s.bfgs_iterations, &SETTING_COUNT_RANGE)?;
+        check_count("polish_radius", s.polish_radius, &SETTING_COUNT_RANGE)
+    }
+
+    fn validate_own(&self) -> Result<(), ScenarioError> {
+        let seconds = &SETTING_SECONDS_RANGE;
+        check_range("decision_s", self.decision_s, &SEARCH_SPAN_RANGE_S)?;
+        check_range("min_reaction_s", self.min_reaction_s, &SEARCH_SPAN_RANGE_S)?;
+        check_range("search_span_s", self.search_span_s, &SEARCH_SPAN_RANGE_S)?;
+        check_range("join_lead_s", self.join_lead_s, seconds)?;
+        check_range("min_tail_s", self.min_tail_s, seconds)?;
+        if let Some(t) = self.floor_tolerance {
+            check_range("floor_tolerance", t, &SETTING_LENGTH_RANGE)?;
+        }
+        if let Some(a) = self.max_arm_lift {
+            check_range("max_arm_lift", a, &SETTING_ANGLE_RANGE)?;
+        }
+        check_range(
+            "max_turn_rate",
+            self.max_turn_rate,
+            &SETTING_TURN_RATE_RANGE,
+        )?;
+        check_range(
+            "max_simulated_turn_rate",
+            self.max_simulated_turn_rate,
+            &SETTING_TURN_RATE_RANGE,
+        )?;
+        check_range("free_hit_s", self.free_hit_s, seconds)?;
+        check_range(
+            "lying_pelvis_height",
+            self.lying_pelvis_height,
+            &SETTING_LENGTH_RANGE,
+        )?;
+        check_range("getup_join_s", self.getup_join_s, seconds)?;
+        check_count(
+            "max_substeps",
+            self.max_substeps as usize,
+            &(1.0..=*SETTING_COUNT_RANGE.end()),
+        )?;
+        check_range("ball_lifetime_s", self.ball_lifetime_s, seconds)?;
+        check_range("hit_impulse_ns", self.hit_impulse_ns, &HIT_IMPULSE_RANGE_NS)?;
+        check_range("rehit_cooldown_s", self.rehit_cooldown_s, seconds)?;
+        check_range("min_hit_speed", self.min_hit_speed, &MIN_HIT_SPEED_RANGE)?;
+        check_count(
+            "foresight_steps_per_step",
+            self.foresight_steps_per_step as usize,
+            &SETTING_COUNT_RANGE,
+        )
+    }
+}
+
+/// The foot lock's lengths, time and shares inside their ranges.
+fn validate_foot_lock(lock: &FootLockConfig) -> Result<(), ScenarioError> {
+    let length = &SETTING_LENGTH_RANGE;
+    check_range("plant_height", lock.plant_height, length)?;
+    check_range("max_offset", lock.max_offset, length)?;
+    check_range("release_s", lock.release_s, &SETTING_SECONDS_RANGE)?;
+    check_range("step_height", lock.step_height, length)?;
+    check_range("full_step", lock.full_step, length)?;
+    check_range("max_stretch", lock.max_stretch, &FOOT_LOCK_SHARE_RANGE)?;
+    if let Some(h) = lock.min_hip_height {
+        check_range("min_hip_height", h, &FOOT_LOCK_SHARE_RANGE)?;
+    }
+    Ok(())
+}
 
 impl Default for ReactorConfig {
     fn default() -> Self {
@@ -349,6 +468,7 @@ impl Reactor {
         selector: Box<dyn Selector + Send>,
         config: ReactorConfig,
     ) -> Result<Reactor, RuntimeError> {
+        config.validate()?;
         let c = &library.character;
         let data = |clip: &Clip| MotionFeatures::new(&clip.name, c, clip.poses(), clip.fps());
         let entries = library
