@@ -2,7 +2,8 @@
 //!
 //! - A [`Reactor`] is built once from a [`crate::Library`], a selector (the shipped SVM by
 //!   default) and a [`ReactorConfig`]; it holds every per-motion precomputation and is shared
-//!   (`Arc`) by any number of stages and threads.
+//!   (`Arc`) by any number of stages and threads. [`Reactor::new`] refuses a setting that is
+//!   not finite or outside its range ([`ReactorConfig::validate`], [`RuntimeError::Config`]).
 //! - A [`Stage`] is one physics world: the ground, many [`Actor`]s (characters on a base
 //!   motion), and thrown balls as real bodies. The game calls [`Stage::step`] with its frame
 //!   time (fixed physics steps, an accumulator and a substep cap), reads every actor's pose and
