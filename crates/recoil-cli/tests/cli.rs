@@ -554,6 +554,61 @@ fn simulate_writes_a_deterministic_track_and_reports_json() {
 }
 
 #[test]
+fn crowd_reports_the_documented_keys_and_the_same_hash_on_any_thread_count() {
+    let run = |threads: &str| {
+        json_of(&recoil(&[
+            "crowd",
+            "--actors",
+            "6",
+            "--seconds",
+            "1.5",
+            "--seed",
+            "3",
+            "--hit-rate",
+            "3",
+            "--threads",
+            threads,
+            "--json",
+        ]))
+    };
+    let (one, two) = (run("1"), run("2"));
+    for key in [
+        "actors",
+        "seconds",
+        "steps",
+        "hits",
+        "rehits",
+        "decisions",
+        "got_up",
+        "returned_to_base",
+        "nan",
+        "explosions",
+        "real_time_factor",
+        "frame_ms_p50",
+        "frame_ms_p99",
+        "hit_ms_p50",
+        "hit_ms_p99",
+        "pose_hash",
+        "float_frames",
+        "turn_p99_deg",
+        "pop_frames",
+    ] {
+        assert!(!one[key].is_null(), "{key} in {one}");
+    }
+    assert_eq!(one["actors"], 6);
+    assert!(one["hits"].as_u64().unwrap() >= 1, "{one}");
+    assert!(one["decisions"].as_u64().unwrap() >= 1, "{one}");
+    assert_eq!(
+        (one["nan"].as_u64(), one["explosions"].as_u64()),
+        (Some(0), Some(0))
+    );
+    let turn = one["turn_p99_deg"].as_f64().unwrap();
+    assert!((0.0..180.0).contains(&turn), "{one}");
+    assert_eq!(one["pose_hash"], two["pose_hash"]);
+    assert_eq!(one["hits"], two["hits"]);
+}
+
+#[test]
 fn stress_reports_the_documented_counts() {
     let v = json_of(&recoil(&[
         "stress",

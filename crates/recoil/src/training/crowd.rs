@@ -5,10 +5,12 @@
 use crate::character::Body;
 use crate::hash::Fnv1a;
 use crate::library::BaseKind;
+use crate::motion::BodyTransform;
 use crate::physics::Ball;
 use crate::physics::simulate::EXPLOSION_SPEED;
 use crate::runtime::{ActorSpec, EventKind, Reactor, RuntimeError, Stage, StageStats};
 use crate::training::evaluate::quantile;
+use crate::training::quality::{POP_FROM_S, frame_turn, targets};
 use glam::Vec3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -50,6 +52,10 @@ pub const DEFAULT_REHIT_SHARE: f32 = 0.3;
 /// An output raised whole by more than this is floating ([`CrowdReport::float_frames`]), m:
 /// a hard landing sinks a shape a few centimetres.
 pub const FLOAT_RAISE_M: f32 = 0.2;
+/// A body of an actor's output whose long axis turns further than this within one clip frame
+/// pops ([`CrowdReport::pop_frames`]), degrees: the library clips' own bound
+/// ([`targets::CLIP_TURN_DEG`]).
+pub const POP_DEG: f32 = targets::CLIP_TURN_DEG;
 /// Push impulses drawn, N·s (a punch or a shove: the trunk bodies weigh 5–12 kg).
 pub const PUSH_IMPULSE_NS: std::ops::Range<f32> = 15.0..45.0;
 /// The bodies pushes land on.
@@ -103,6 +109,13 @@ pub struct CrowdReport {
     /// Actor-frames whose output was raised whole by more than [`FLOAT_RAISE_M`]: a body held
     /// up off the floor by a limb swung through it (see [`crate::runtime::Actor::floor_raise`]).
     pub float_frames: u64,
+    /// Largest turn of a body's long axis within one clip frame (1/30 s) of the output, over
+    /// reacting actor-frames from [`POP_FROM_S`] after the actor's latest contact (the hit
+    /// itself may turn a body fast): p99, degrees. The crowd's repeat hits measured as
+    /// `recoil quality` measures single ones.
+    pub turn_p99_deg: f64,
+    /// Those actor-frames whose turn exceeds [`POP_DEG`].
+    pub pop_frames: u64,
     /// FNV-1a over every actor's pose bits every frame.
     pub pose_hash: String,
 }
@@ -155,6 +168,13 @@ pub fn crowd(
     let mut exploded = vec![false; config.actors];
     let mut reacting = 0u64;
     let mut floats = 0u64;
+    // The last `lag` frames of each actor's bodies (one clip frame back) and its latest contact.
+    let fps = stage.reactor().fps();
+    let lag = ((config.frame_hz / fps).round() as usize).max(1);
+    let mut history: Vec<Vec<[BodyTransform; crate::BODY_COUNT]>> = vec![Vec::new(); ids.len()];
+    let mut last_contact = vec![f64::NEG_INFINITY; ids.len()];
+    let mut turns = Vec::new();
+    let mut pops = 0u64;
     let start = Instant::now();
     for _ in 0..frames {
         let t = Instant::now();
@@ -191,16 +211,35 @@ pub fn crowd(
         stage.step(dt)?;
         frame_ms.push(t.elapsed().as_secs_f64() * 1000.0);
         for e in stage.events() {
-            if let EventKind::Decided { spike_ms, .. } = e.kind {
-                hit_ms.push(spike_ms as f64);
+            match e.kind {
+                EventKind::Decided { spike_ms, .. } => hit_ms.push(spike_ms as f64),
+                EventKind::Contact { .. } => {
+                    if let Ok(k) = ids.binary_search(&e.actor) {
+                        last_contact[k] = e.time;
+                    }
+                }
+                _ => {}
             }
         }
+        let character = &stage.reactor().library.character;
         for (k, a) in stage.actors().iter().enumerate() {
             let (finite, calm) = stage.body_health(a, EXPLOSION_SPEED);
             nan[k] |= !finite;
             exploded[k] |= !calm;
-            reacting += u64::from(a.state() != crate::runtime::ActorState::Mocap);
+            let is_reacting = a.state() != crate::runtime::ActorState::Mocap;
+            reacting += u64::from(is_reacting);
             floats += u64::from(a.floor_raise() > FLOAT_RAISE_M);
+            let past = &mut history[k];
+            if past.len() == lag {
+                let settled = stage.time() - last_contact[k] >= POP_FROM_S as f64;
+                if is_reacting && settled {
+                    let (deg, _) = frame_turn(character, &past[0], a.bodies());
+                    turns.push(deg as f64);
+                    pops += u64::from(deg > POP_DEG);
+                }
+                past.remove(0);
+            }
+            past.push(*a.bodies());
         }
         hash.write(&stage.pose_hash().to_le_bytes());
         progress();
@@ -223,6 +262,8 @@ pub fn crowd(
         hit_ms_p99: quantile(&hit_ms, 0.99),
         physics_ms_per_actor_s: (wall * 1000.0 - decisions_ms).max(0.0) / actor_s,
         float_frames: floats,
+        turn_p99_deg: quantile(&turns, 0.99),
+        pop_frames: pops,
         reacting_share: reacting as f64 / (frames as f64 * config.actors as f64).max(1.0),
         pose_hash: format!("{:016x}", hash.finish()),
     })

@@ -186,7 +186,7 @@ fn penetration(
 }
 
 /// Largest turn of any body's long axis (joint to tip) between frames `f - 1` and `f`.
-fn frame_turn(
+pub(crate) fn frame_turn(
     character: &Character,
     prev: &[BodyTransform; BODY_COUNT],
     next: &[BodyTransform; BODY_COUNT],
