@@ -15,6 +15,11 @@ pub fn eased(from: &Pose, to: &Pose, u: f32) -> Pose {
     from.interpolate(to, ease_in_out(u))
 }
 
+/// [`eased`] along the arcs nearer `near` ([`Pose::interpolate_near`]): an output blend.
+pub fn eased_near(from: &Pose, to: &Pose, u: f32, near: &Pose) -> Pose {
+    from.interpolate_near(to, ease_in_out(u), near)
+}
+
 /// [`eased`] for joint servo targets ([`Pose::interpolate_for_servos`]).
 pub fn eased_for_servos(from: &Pose, to: &Pose, u: f32) -> Pose {
     from.interpolate_for_servos(to, ease_in_out(u))

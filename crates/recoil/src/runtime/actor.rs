@@ -12,7 +12,7 @@ use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
 use crate::physics::ragdoll::{Ragdoll, WorldState, pose_from_transforms};
 use crate::physics::track::TrackFrame;
 use crate::response::align::GroundTransform;
-use crate::response::blend::eased;
+use crate::response::blend::{eased, eased_near};
 use crate::response::lookahead::Lookahead;
 use crate::runtime::foresight::{Foresight, StrikerCopy};
 use crate::runtime::reactor::{Decision, DecisionTrack, MotionRef, Reactor};
@@ -683,10 +683,11 @@ impl Actor {
                 let f = since * fps;
                 let clip = &reactor.library.entries[entry].clip;
                 let target = place.apply(&clip.sample_frame(fm + (f - fs)));
-                eased(
+                eased_near(
                     &simulated,
                     &target,
                     (f - fs) / reactor.config.window.window as f32,
+                    &self.pose,
                 )
             }
             _ => simulated,
