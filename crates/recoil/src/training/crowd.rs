@@ -15,6 +15,7 @@ use glam::Vec3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -109,7 +110,8 @@ pub struct CrowdReport {
     /// Actor-frames whose output was raised whole by more than [`FLOAT_RAISE_M`]: a body held
     /// up off the floor by a limb swung through it (see [`crate::runtime::Actor::floor_raise`]).
     pub float_frames: u64,
-    /// Largest turn of a body's long axis within one clip frame (1/30 s) of the output, over
+    /// Largest turn of a body's long axis within one clip frame (1/30 s for the shipped
+    /// library) of the output, over
     /// reacting actor-frames from [`POP_FROM_S`] after the actor's latest contact (the hit
     /// itself may turn a body fast): p99, degrees. The crowd's repeat hits measured as
     /// `recoil quality` measures single ones.
@@ -171,7 +173,8 @@ pub fn crowd(
     // The last `lag` frames of each actor's bodies (one clip frame back) and its latest contact.
     let fps = stage.reactor().fps();
     let lag = ((config.frame_hz / fps).round() as usize).max(1);
-    let mut history: Vec<Vec<[BodyTransform; crate::BODY_COUNT]>> = vec![Vec::new(); ids.len()];
+    let mut history: Vec<VecDeque<[BodyTransform; crate::BODY_COUNT]>> =
+        vec![VecDeque::with_capacity(lag + 1); ids.len()];
     let mut last_contact = vec![f64::NEG_INFINITY; ids.len()];
     let mut turns = Vec::new();
     let mut pops = 0u64;
@@ -237,9 +240,9 @@ pub fn crowd(
                     turns.push(deg as f64);
                     pops += u64::from(deg > POP_DEG);
                 }
-                past.remove(0);
+                past.pop_front();
             }
-            past.push(*a.bodies());
+            past.push_back(*a.bodies());
         }
         hash.write(&stage.pose_hash().to_le_bytes());
         progress();
