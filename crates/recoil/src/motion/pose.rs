@@ -33,27 +33,34 @@ impl Pose {
         }
     }
 
-    /// [`Pose::interpolate`] for an output shown frame after frame: each rotation slerps along
-    /// whichever of its two arcs (toward `other`'s quaternion or toward its negation) lands
-    /// nearer `near`'s (the last output), so that the blend never swaps arcs from one frame to
-    /// the next. Two rotations nearly a half turn apart — a lying simulation and a clip placed
-    /// facing the other way — otherwise flip the shorter arc as either moves, and the output
-    /// turned 160° in one step.
-    pub fn interpolate_near(&self, other: &Pose, t: f32, near: &Pose) -> Pose {
+    /// `self` with each rotation's quaternion negated where that puts it on the same side as
+    /// `like`'s (a positive dot product): the same rotations, written continuously from one
+    /// frame to the next.
+    pub fn signed_like(&self, like: &Pose) -> Pose {
+        Pose {
+            root_position: self.root_position,
+            rotations: std::array::from_fn(|i| {
+                let q = self.rotations[i];
+                if q.dot(like.rotations[i]) < 0.0 {
+                    -q
+                } else {
+                    q
+                }
+            }),
+        }
+    }
+
+    /// [`Pose::interpolate`] along the arcs through the quaternions as given (not toward the
+    /// nearer of ±`other`). A blend shown frame after frame whose ends are written
+    /// continuously ([`Pose::signed_like`] the last frame's ends) never swaps arcs: two
+    /// rotations nearly a half turn apart — a lying simulation and a clip placed facing the
+    /// other way — otherwise flip the shorter arc as either moves, and the output turned 160°
+    /// in one step.
+    pub fn interpolate_as_given(&self, other: &Pose, t: f32) -> Pose {
         Pose {
             root_position: self.root_position.lerp(other.root_position, t),
             rotations: std::array::from_fn(|i| {
-                let (a, b, n) = (self.rotations[i], other.rotations[i], near.rotations[i]);
-                let short = a.slerp(b, t).normalize();
-                if rotation_angle_between(a, b) < NEAR_ARC_MIN_ANGLE {
-                    return short;
-                }
-                let long = slerp_as_given(a, if a.dot(b) >= 0.0 { -b } else { b }, t);
-                if rotation_angle_between(long, n) < rotation_angle_between(short, n) {
-                    long
-                } else {
-                    short
-                }
+                slerp_as_given(self.rotations[i], other.rotations[i], t)
             }),
         }
     }
@@ -134,10 +141,6 @@ impl Pose {
     }
 }
 
-/// [`Pose::interpolate_near`] weighs the longer arc only for rotations at least this far
-/// apart, radians (nearer, the shorter arc is unambiguous).
-pub const NEAR_ARC_MIN_ANGLE: f32 = 2.0 * std::f32::consts::FRAC_PI_3;
-
 /// Slerp from `a` to `b` by `t` along the arc through the quaternions as given, even where
 /// they lie in opposite hemispheres (glam's slerp, which then turns `b` round, otherwise).
 fn slerp_as_given(a: Quat, b: Quat, t: f32) -> Quat {
@@ -186,32 +189,31 @@ mod tests {
     fn an_output_blend_keeps_its_arc_while_its_ends_pass_a_half_turn_apart() {
         // The root blends from a body facing +Z toward a clip placed facing nearly the other
         // way, whose yaw drifts across the half turn. The shorter arc flips sides at 180°; the
-        // blend kept near the last output goes on round the same side.
+        // blend between ends written continuously goes on round the same side.
         let from = Pose::identity(Vec3::ZERO);
+        let mut ends = (from, from);
         let mut last = from;
         for k in 0..=40 {
             let t = k as f32 / 40.0;
             let mut to = from;
             to.rotations[0] = Quat::from_rotation_y((176.0 + 8.0 * t).to_radians());
-            let out = from.interpolate_near(&to, t, &last);
+            ends = if k == 0 {
+                (from, to.signed_like(&from))
+            } else {
+                (from.signed_like(&ends.0), to.signed_like(&ends.1))
+            };
+            let out = ends.0.interpolate_as_given(&ends.1, t);
             let jump = rotation_angle_between(out.rotations[0], last.rotations[0]);
             assert!(jump < 10f32.to_radians(), "at {k}: {}°", jump.to_degrees());
-            let plain = from.interpolate(&to, t);
-            if k == 40 {
-                assert!(rotation_angle_between(out.rotations[0], to.rotations[0]) < 1e-3);
-                assert!(rotation_angle_between(plain.rotations[0], to.rotations[0]) < 1e-3);
-            }
             last = out;
         }
-        // Rotations closer than NEAR_ARC_MIN_ANGLE blend as the plain blend does.
+        assert!(rotation_angle_between(last.rotations[0], ends.1.rotations[0]) < 1e-3);
+        // Ends on the same side blend as the plain blend does.
         let mut to = from;
-        to.rotations[3] = Quat::from_rotation_x(1.0);
-        let far = Pose {
-            rotations: [Quat::from_rotation_x(-2.5); BODY_COUNT],
-            ..from
-        };
+        to.rotations[3] = Quat::from_rotation_x(2.5);
+        let to = to.signed_like(&from);
         assert_eq!(
-            from.interpolate_near(&to, 0.4, &far),
+            from.interpolate_as_given(&to, 0.4),
             from.interpolate(&to, 0.4)
         );
     }

@@ -15,9 +15,9 @@ pub fn eased(from: &Pose, to: &Pose, u: f32) -> Pose {
     from.interpolate(to, ease_in_out(u))
 }
 
-/// [`eased`] along the arcs nearer `near` ([`Pose::interpolate_near`]): an output blend.
-pub fn eased_near(from: &Pose, to: &Pose, u: f32, near: &Pose) -> Pose {
-    from.interpolate_near(to, ease_in_out(u), near)
+/// [`eased`] along the arcs through the quaternions as given ([`Pose::interpolate_as_given`]).
+pub fn eased_as_given(from: &Pose, to: &Pose, u: f32) -> Pose {
+    from.interpolate_as_given(to, ease_in_out(u))
 }
 
 /// [`eased`] for joint servo targets ([`Pose::interpolate_for_servos`]).

@@ -12,7 +12,7 @@ use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
 use crate::physics::ragdoll::{Ragdoll, WorldState, pose_from_transforms};
 use crate::physics::track::TrackFrame;
 use crate::response::align::GroundTransform;
-use crate::response::blend::{eased, eased_near};
+use crate::response::blend::{eased, eased_as_given};
 use crate::response::lookahead::Lookahead;
 use crate::runtime::foresight::{Foresight, StrikerCopy};
 use crate::runtime::reactor::{Decision, DecisionTrack, MotionRef, Reactor};
@@ -265,6 +265,10 @@ pub struct Actor {
     pub(crate) feet: FootLocker,
     /// How far the output was raised whole out of the floor at the last step, m.
     pub(crate) floor_raise: f32,
+    /// The simulation → clip blend's two ends at the last step, their quaternions written
+    /// continuously ([`Pose::signed_like`]; none before a blend's first step): the blend never
+    /// swaps arcs.
+    pub(crate) blend_ends: Option<(Pose, Pose)>,
 }
 
 impl Actor {
@@ -500,6 +504,7 @@ impl Actor {
                         held,
                         plan: Some(plan),
                     };
+                    self.blend_ends = None;
                     emit(events, EventKind::BlendStarted);
                 }
                 let look = Lookahead {
@@ -683,11 +688,15 @@ impl Actor {
                 let f = since * fps;
                 let clip = &reactor.library.entries[entry].clip;
                 let target = place.apply(&clip.sample_frame(fm + (f - fs)));
-                eased_near(
-                    &simulated,
-                    &target,
+                let ends = match self.blend_ends {
+                    None => (simulated, target.signed_like(&simulated)),
+                    Some((a, b)) => (simulated.signed_like(&a), target.signed_like(&b)),
+                };
+                self.blend_ends = Some(ends);
+                eased_as_given(
+                    &ends.0,
+                    &ends.1,
                     (f - fs) / reactor.config.window.window as f32,
-                    &self.pose,
                 )
             }
             _ => simulated,

@@ -378,6 +378,7 @@ impl Stage {
             pending: None,
             feet: Default::default(),
             floor_raise: 0.0,
+            blend_ends: None,
             contact_impulse: 0.0,
         });
         id
