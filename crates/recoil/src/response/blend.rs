@@ -15,9 +15,17 @@ pub fn eased(from: &Pose, to: &Pose, u: f32) -> Pose {
     from.interpolate(to, ease_in_out(u))
 }
 
-/// [`eased`] along the arcs through the quaternions as given ([`Pose::interpolate_as_given`]).
-pub fn eased_as_given(from: &Pose, to: &Pose, u: f32) -> Pose {
-    from.interpolate_as_given(to, ease_in_out(u))
+/// [`eased`] for a blend shown step after step: its ends are written continuously from the
+/// last step's (`ends`, updated; none starts a blend on the shorter arcs: [`Pose::signed_like`])
+/// and blended along the arcs as given ([`Pose::interpolate_as_given`]), so the blend never
+/// swaps arcs while either end moves.
+pub fn eased_continuing(ends: &mut Option<(Pose, Pose)>, from: &Pose, to: &Pose, u: f32) -> Pose {
+    let e = match *ends {
+        None => (*from, to.signed_like(from)),
+        Some((a, b)) => (from.signed_like(&a), to.signed_like(&b)),
+    };
+    *ends = Some(e);
+    e.0.interpolate_as_given(&e.1, ease_in_out(u))
 }
 
 /// [`eased`] for joint servo targets ([`Pose::interpolate_for_servos`]).

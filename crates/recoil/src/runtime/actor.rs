@@ -12,7 +12,7 @@ use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
 use crate::physics::ragdoll::{Ragdoll, WorldState, pose_from_transforms};
 use crate::physics::track::TrackFrame;
 use crate::response::align::GroundTransform;
-use crate::response::blend::{eased, eased_as_given};
+use crate::response::blend::eased_continuing;
 use crate::response::lookahead::Lookahead;
 use crate::runtime::foresight::{Foresight, StrikerCopy};
 use crate::runtime::reactor::{Decision, DecisionTrack, MotionRef, Reactor};
@@ -265,9 +265,9 @@ pub struct Actor {
     pub(crate) feet: FootLocker,
     /// How far the output was raised whole out of the floor at the last step, m.
     pub(crate) floor_raise: f32,
-    /// The simulation → clip blend's two ends at the last step, their quaternions written
-    /// continuously ([`Pose::signed_like`]; none before a blend's first step): the blend never
-    /// swaps arcs.
+    /// The running blend's two ends at the last step (the simulation → clip blend, or a
+    /// kinematic transition), their quaternions written continuously ([`eased_continuing`];
+    /// none before a blend's first step).
     pub(crate) blend_ends: Option<(Pose, Pose)>,
 }
 
@@ -566,6 +566,7 @@ impl Actor {
         if transition.is_none() && play.frame >= reactor.exit_frame(play.motion) {
             let exit = reactor.exit(play.motion, self.base);
             let next = play.handed_over(reactor, self.base);
+            self.blend_ends = None;
             transition = Some(Transition {
                 from: Source::Play(play),
                 done: 0.0,
@@ -595,7 +596,12 @@ impl Actor {
                     Source::Play(p) => p.pose(reactor),
                     Source::Hold(p) => p,
                 };
-                eased(&from, &play.pose(reactor), t.done / t.length)
+                eased_continuing(
+                    &mut self.blend_ends,
+                    &from,
+                    &play.pose(reactor),
+                    t.done / t.length,
+                )
             }
         };
         self.mode = Mode::Kinematic { play, transition };
@@ -688,14 +694,10 @@ impl Actor {
                 let f = since * fps;
                 let clip = &reactor.library.entries[entry].clip;
                 let target = place.apply(&clip.sample_frame(fm + (f - fs)));
-                let ends = match self.blend_ends {
-                    None => (simulated, target.signed_like(&simulated)),
-                    Some((a, b)) => (simulated.signed_like(&a), target.signed_like(&b)),
-                };
-                self.blend_ends = Some(ends);
-                eased_as_given(
-                    &ends.0,
-                    &ends.1,
+                eased_continuing(
+                    &mut self.blend_ends,
+                    &simulated,
+                    &target,
                     (f - fs) / reactor.config.window.window as f32,
                 )
             }
@@ -787,6 +789,7 @@ impl Actor {
         };
         let raw = reactor.clip(to).sample_frame(0.0);
         self.ragdoll.make_kinematic(state, &self.transforms);
+        self.blend_ends = None;
         self.mode = Mode::Kinematic {
             play: Playback {
                 motion: to,
