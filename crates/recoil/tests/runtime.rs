@@ -730,3 +730,24 @@ fn settings_outside_their_ranges_are_typed_errors_naming_the_setting() {
     assert!(matches!(build(c), Err(RuntimeError::Align(_))));
     assert!(build(d()).is_ok());
 }
+
+#[test]
+fn a_push_between_steps_is_reported_by_the_next_step_once() {
+    let (mut stage, ids) = busy_stage();
+    stage.step(FRAME).unwrap();
+    let point = stage.actor(ids[2]).unwrap().bodies()[2].position;
+    stage
+        .push(ids[2], Body::Chest, point, Vec3::new(30.0, 0.0, 0.0))
+        .unwrap();
+    let contacts = |stage: &Stage| {
+        stage
+            .events()
+            .iter()
+            .filter(|e| e.actor == ids[2] && matches!(e.kind, EventKind::Contact { .. }))
+            .count()
+    };
+    stage.step(FRAME).unwrap();
+    assert_eq!(contacts(&stage), 1);
+    stage.step(FRAME).unwrap();
+    assert_eq!(contacts(&stage), 0);
+}

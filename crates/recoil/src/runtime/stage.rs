@@ -141,6 +141,9 @@ pub struct Stage {
     time: f64,
     accumulator: f64,
     events: Vec<Event>,
+    /// How many of `events` the last `step` call reported (the next call drops those; events
+    /// of pushes made in between stay for it to report).
+    reported: usize,
     due: Vec<usize>,
     hits: Vec<(usize, Body, u64)>,
     stats: StageStats,
@@ -184,6 +187,7 @@ impl Stage {
             time: 0.0,
             accumulator: 0.0,
             events: Vec::with_capacity(SCRATCH_CAPACITY),
+            reported: 0,
             due: Vec::with_capacity(SCRATCH_CAPACITY),
             hits: Vec::with_capacity(SCRATCH_CAPACITY),
             stats: StageStats::default(),
@@ -222,7 +226,8 @@ impl Stage {
             .map_err(|_| RuntimeError::UnknownActor(id.0))
     }
 
-    /// Events of the last `step` call, in order.
+    /// Events of the last `step` call, in order, after those of the pushes made before it
+    /// ([`Stage::push`] hits at once, between steps).
     pub fn events(&self) -> &[Event] {
         &self.events
     }
@@ -484,10 +489,11 @@ impl Stage {
 
     /// Advances the stage by `dt` seconds of game time: fixed physics steps through an
     /// accumulator, at most [`crate::runtime::ReactorConfig::max_substeps`] (the rest is
-    /// dropped and reported). Events of this call replace the last call's.
+    /// dropped and reported). Events of this call (and of pushes since the last) replace the
+    /// last call's.
     pub fn step(&mut self, dt: f32) -> Result<StepReport, RuntimeError> {
         check_range("dt", dt, &STEP_DT_RANGE)?;
-        self.events.clear();
+        self.events.drain(..self.reported);
         let h = self.params.dt as f64;
         self.accumulator += dt as f64;
         // A hair of slack so 1/60 s makes exactly two 1/120 s steps.
@@ -505,6 +511,7 @@ impl Stage {
         }
         self.accumulator = self.accumulator.max(0.0);
         self.stats.dropped_s += dropped;
+        self.reported = self.events.len();
         Ok(StepReport {
             substeps: n as u32,
             dropped_s: dropped,
@@ -859,6 +866,7 @@ impl Stage {
             time: self.time,
             accumulator: self.accumulator,
             events: self.events.clone(),
+            reported: self.reported,
             due: Vec::with_capacity(SCRATCH_CAPACITY),
             hits: Vec::with_capacity(SCRATCH_CAPACITY),
             stats: self.stats,
@@ -884,6 +892,7 @@ impl Stage {
         self.time = snapshot.time;
         self.accumulator = snapshot.accumulator;
         self.events.clone_from(&snapshot.events);
+        self.reported = snapshot.reported;
         self.stats = snapshot.stats;
         self.last_error.clone_from(&snapshot.last_error);
     }
