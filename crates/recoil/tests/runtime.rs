@@ -751,3 +751,33 @@ fn a_push_between_steps_is_reported_by_the_next_step_once() {
     stage.step(FRAME).unwrap();
     assert_eq!(contacts(&stage), 0);
 }
+
+#[test]
+fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
+    let mut stage = Stage::new(reactor());
+    let a = stage.add_actor(&ActorSpec::default()).unwrap();
+    stage.throw_at(a, &Ball::default()).unwrap();
+    let mut blending = 0;
+    while blending < 6 {
+        stage.step(FRAME).unwrap();
+        blending += usize::from(stage.actor(a).unwrap().state() == ActorState::Blend);
+        assert!(stage.time() < 3.0, "the blend never ran");
+    }
+    let before = *stage.actor(a).unwrap().bodies();
+    let point = before[Body::Chest.index()].position;
+    stage
+        .push(a, Body::Chest, point, Vec3::new(0.0, 0.0, 20.0))
+        .unwrap();
+    stage.step(FRAME).unwrap();
+    let after = *stage.actor(a).unwrap().bodies();
+    let jump = before
+        .iter()
+        .zip(&after)
+        .map(|(p, q)| p.position.distance(q.position))
+        .fold(0.0f32, f32::max);
+    println!("largest body move over the hit frame: {jump} m");
+    assert!(
+        jump < 0.05,
+        "a body jumped {jump} m when the hit interrupted the blend"
+    );
+}

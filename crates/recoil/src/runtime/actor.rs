@@ -269,6 +269,9 @@ pub struct Actor {
     /// kinematic transition), their quaternions written continuously ([`eased_continuing`];
     /// none before a blend's first step).
     pub(crate) blend_ends: Option<(Pose, Pose)>,
+    /// The output when a hit interrupted a blend (part clip, not the simulation behind it):
+    /// the output blends from it into the simulation ([`ReactorConfig::rehit_blend_s`]).
+    pub(crate) shown: Option<Pose>,
 }
 
 impl Actor {
@@ -380,6 +383,8 @@ impl Actor {
             self.ragdoll
                 .make_dynamic(state, &self.transforms, &velocities);
         }
+        self.shown = (self.state == ActorState::Blend).then_some(self.pose);
+        self.blend_ends = None;
         let held = pose_from_transforms(&self.transforms);
         reactor
             .pass1_controller()
@@ -701,7 +706,15 @@ impl Actor {
                     (f - fs) / reactor.config.window.window as f32,
                 )
             }
-            _ => simulated,
+            _ => match self.shown {
+                Some(from) if since < reactor.config.rehit_blend_s => eased_continuing(
+                    &mut self.blend_ends,
+                    &from,
+                    &simulated,
+                    since / reactor.config.rehit_blend_s,
+                ),
+                _ => simulated,
+            },
         };
         let limit = if plan.is_some_and(|p| p.place.is_some()) {
             Some(reactor.config.max_turn_rate)

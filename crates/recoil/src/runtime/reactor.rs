@@ -75,6 +75,9 @@ pub struct ReactorConfig {
     /// The simulation's output is not turn-limited this long after a contact, s (the hit itself
     /// turns bodies fast).
     pub free_hit_s: f32,
+    /// A hit during a blend shows the simulation by blending into it from the last output over
+    /// this long, s: see [`DEFAULT_REHIT_BLEND_S`].
+    pub rehit_blend_s: f32,
     /// Also run the exhaustive search at each decision (for the regret; slow).
     pub with_exhaustive: bool,
     /// A clip that ends with the pelvis lower than this is lying down: a get-up follows, m.
@@ -127,6 +130,11 @@ pub const DEFAULT_MAX_TURN_RATE: f32 = 540.0 * std::f32::consts::PI / 180.0;
 pub const DEFAULT_MAX_SIMULATED_TURN_RATE: f32 = 720.0 * std::f32::consts::PI / 180.0;
 /// Default [`ReactorConfig::free_hit_s`], s.
 pub const DEFAULT_FREE_HIT_S: f32 = 0.1;
+/// Default [`ReactorConfig::rehit_blend_s`], s. During the simulation → clip blend the output
+/// is part clip; a hit then switched it to the simulation behind it in one step (a lying
+/// body's foot turned 157° in a clip frame, seed 7), a third of the crowd's turns over 45° in
+/// the 0.1 s after a contact.
+pub const DEFAULT_REHIT_BLEND_S: f32 = 0.1;
 /// Default [`ReactorConfig::join_lead_s`], s: none — joined at its onset, a clip moves at
 /// once. Measured with `recoil quality` side by side: a 0.1 s lead played as a late start,
 /// and the pelvis' share of hits moved along the push went 87.8 % → 93.9 % (default set) and
@@ -250,6 +258,7 @@ impl ReactorConfig {
             &SETTING_TURN_RATE_RANGE,
         )?;
         check_range("free_hit_s", self.free_hit_s, seconds)?;
+        check_range("rehit_blend_s", self.rehit_blend_s, seconds)?;
         check_range(
             "lying_pelvis_height",
             self.lying_pelvis_height,
@@ -308,6 +317,7 @@ impl Default for ReactorConfig {
             max_turn_rate: DEFAULT_MAX_TURN_RATE,
             max_simulated_turn_rate: DEFAULT_MAX_SIMULATED_TURN_RATE,
             free_hit_s: DEFAULT_FREE_HIT_S,
+            rehit_blend_s: DEFAULT_REHIT_BLEND_S,
             with_exhaustive: false,
             lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,
             getup_join_s: DEFAULT_GETUP_JOIN_S,

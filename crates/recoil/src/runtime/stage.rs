@@ -384,6 +384,7 @@ impl Stage {
             feet: Default::default(),
             floor_raise: 0.0,
             blend_ends: None,
+            shown: None,
             contact_impulse: 0.0,
         });
         id
