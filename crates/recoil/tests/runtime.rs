@@ -781,3 +781,43 @@ fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
         "a body jumped {jump} m when the hit interrupted the blend"
     );
 }
+
+#[test]
+fn a_walker_stepping_on_a_resting_ball_kicks_it_and_walks_on() {
+    // Where the walker's left foot is planted first after half a second.
+    let mut probe = Stage::new(reactor());
+    let walker = probe.add_actor(&ActorSpec::default()).unwrap();
+    let mut plant = None;
+    while plant.is_none() && probe.time() < 2.0 {
+        probe.step(FRAME).unwrap();
+        let foot = probe.actor(walker).unwrap().bodies()[Body::FootL.index()].position;
+        if probe.time() > 0.5 && foot.y < 0.1 {
+            plant = Some(foot);
+        }
+    }
+    let plant = plant.expect("the left foot is planted");
+    // The same walk with a ball resting on the floor under that step.
+    let mut stage = Stage::new(reactor());
+    let walker = stage.add_actor(&ActorSpec::default()).unwrap();
+    let radius = 0.11;
+    let at = Vec3::new(plant.x, radius, plant.z);
+    stage
+        .throw(&Throw {
+            position: at,
+            velocity: Vec3::ZERO,
+            mass: 5.0,
+            radius,
+        })
+        .unwrap();
+    let (events, _) = run(&mut stage, walker, 1.5);
+    let (_, ball, _) = stage.balls().next().expect("the ball");
+    assert!(ball.distance(at) > 0.05, "the foot never touched the ball");
+    let (finite, calm) = stage.body_health(stage.actor(walker).unwrap(), 30.0);
+    assert!(finite && calm, "a body was flung");
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, EventKind::Contact { .. })),
+        "{events:?}"
+    );
+}

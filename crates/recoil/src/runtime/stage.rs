@@ -730,6 +730,12 @@ impl Stage {
                     self.actors[i].contact_impulse += impulse;
                     if hit {
                         self.hits.push((i, body, key));
+                    } else if !self.actors[i].is_dynamic() {
+                        // Kicked, it stays no hit while it touches (the cooldown): a foot
+                        // stepping on a resting ball presses it into the floor at the foot's
+                        // speed, which then read as a hit on a foot pinned against the ball,
+                        // and the solver flung the foot at 68 m/s (crowd seed 14).
+                        self.actors[i].last_striker = Some((key, now));
                     }
                     refresh(&mut self.actors, i, key, now, cooldown);
                 }
