@@ -780,6 +780,22 @@ fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
         jump < 0.05,
         "a body jumped {jump} m when the hit interrupted the blend"
     );
+    // A second hit while the output still blends into the simulation moves on from there too.
+    stage.step(FRAME).unwrap();
+    let before = *stage.actor(a).unwrap().bodies();
+    let point = before[Body::Stomach.index()].position;
+    stage
+        .push(a, Body::Stomach, point, Vec3::new(20.0, 0.0, 0.0))
+        .unwrap();
+    stage.step(FRAME).unwrap();
+    let after = *stage.actor(a).unwrap().bodies();
+    let jump = before
+        .iter()
+        .zip(&after)
+        .map(|(p, q)| p.position.distance(q.position))
+        .fold(0.0f32, f32::max);
+    println!("largest body move over the second hit's frame: {jump} m");
+    assert!(jump < 0.05, "a body jumped {jump} m at the second hit");
 }
 
 #[test]

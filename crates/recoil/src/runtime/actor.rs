@@ -383,7 +383,10 @@ impl Actor {
             self.ragdoll
                 .make_dynamic(state, &self.transforms, &velocities);
         }
-        self.shown = (self.state == ActorState::Blend).then_some(self.pose);
+        // Also a hit while the output still blends in from an earlier one.
+        let blending_in = matches!(self.mode, Mode::Dynamic { contact, .. }
+            if self.shown.is_some() && ((now - contact) as f32) < reactor.config.rehit_blend_s);
+        self.shown = (self.state == ActorState::Blend || blending_in).then_some(self.pose);
         self.blend_ends = None;
         let held = pose_from_transforms(&self.transforms);
         reactor
