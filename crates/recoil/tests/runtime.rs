@@ -837,3 +837,95 @@ fn a_walker_stepping_on_a_resting_ball_kicks_it_and_walks_on() {
         "{events:?}"
     );
 }
+
+/// The get-up an entry of the reactor's library ends in ("getup_face_down", "getup_face_up"),
+/// if it ends lying.
+fn getup_of(reactor: &Reactor, entry: usize) -> Option<&str> {
+    use recoil::runtime::MotionRef;
+    match reactor.exit(MotionRef::Entry(entry), 0).to {
+        MotionRef::GetUp(g) => Some(reactor.library.getup_motions[g].name.as_str()),
+        _ => None,
+    }
+}
+
+#[test]
+fn a_hit_on_a_lying_body_is_offered_a_fall_for_each_way_of_lying() {
+    let r = reactor();
+    let n = r.library.entries.len();
+    let ways: std::collections::BTreeSet<&str> = (0..n).filter_map(|k| getup_of(&r, k)).collect();
+    assert_eq!(ways.len(), 2, "{ways:?}");
+    // Whatever the classifier voted, both ways are offered, the most voted fall first.
+    for voted in 0..n {
+        let votes = [(voted, 10.0), ((voted + 1) % n, 5.0)];
+        let offered = r.lying_candidates(&votes);
+        let got: std::collections::BTreeSet<&str> =
+            offered.iter().filter_map(|&k| getup_of(&r, k)).collect();
+        assert_eq!(got, ways, "votes {votes:?} offered {offered:?}");
+        assert_eq!(offered.len(), ways.len());
+        if getup_of(&r, voted).is_some() {
+            assert_eq!(offered[0], voted);
+        }
+    }
+}
+
+#[test]
+fn a_body_lying_face_down_hit_again_aligns_a_fall_that_ends_face_down() {
+    // Felled from behind, it lies on its face; a push on its back while it lies is aligned
+    // with a fall that ends the same way (before: the two best-voted falls, often both ending
+    // face up, and the blend turned the lying body over in a third of a second).
+    let r = reactor();
+    let mut stage = Stage::new(r.clone());
+    let a = stage
+        .add_actor(&ActorSpec {
+            phase: 0.3,
+            ..ActorSpec::default()
+        })
+        .unwrap();
+    let ball = Ball {
+        mass: 20.0,
+        speed: 9.0,
+        launch_azimuth: 180.0,
+        ..Ball::default()
+    };
+    stage.throw_at(a, &ball).unwrap();
+    let mut lying_for = 0;
+    for _ in 0..600 {
+        stage.step(FRAME).unwrap();
+        let actor = stage.actor(a).unwrap();
+        let low = actor.pose().root_position.y < r.config.lying_pelvis_height;
+        lying_for = if low && !actor.state().is_dynamic() {
+            lying_for + 1
+        } else {
+            0
+        };
+        if lying_for == 10 {
+            break;
+        }
+    }
+    assert_eq!(lying_for, 10, "never lay on the ground playing motion");
+    let pelvis = stage.actor(a).unwrap().bodies()[Body::Pelvis.index()];
+    let front_up = (pelvis.rotation * Vec3::Z).y;
+    assert!(front_up < -0.5, "not face down: front {front_up}");
+    // Pushed from eight directions, along the floor and down into it.
+    for k in 0..8 {
+        let mut pushed = stage.snapshot();
+        let turn = glam::Quat::from_rotation_y(k as f32 * std::f32::consts::FRAC_PI_4);
+        let impulse = turn * Vec3::new(0.0, -40.0, 60.0);
+        pushed
+            .push(a, Body::Chest, pelvis.position, impulse)
+            .unwrap();
+        let (events, _) = run(&mut pushed, a, 0.5);
+        let entry = events
+            .iter()
+            .find_map(|e| match e {
+                EventKind::Decided { entry, .. } => Some(*entry),
+                _ => None,
+            })
+            .expect("decided");
+        assert_eq!(
+            getup_of(&r, entry),
+            Some("getup_face_down"),
+            "push {k}: {events:?}"
+        );
+    }
+}

@@ -143,9 +143,13 @@ pub const DEFAULT_JOIN_LEAD_S: f32 = 0.0;
 /// Default [`ReactorConfig::min_tail_s`], s.
 pub const DEFAULT_MIN_TAIL_S: f32 = 0.8;
 
-/// Entries aligned for a hit on a character lying on the ground (the best-voted of those that
-/// end lying): every one of them would cost 6 alignments, ≈ 4 ms.
-pub const LYING_CANDIDATES: usize = 2;
+/// Entries aligned for a hit on a character lying on the ground, per way of lying (the get-up
+/// a fall ends in: face down, face up), the best-voted of each: one, as more would cost 6
+/// alignments (≈ 4 ms) each. Both ways, because the classifier's votes say nothing about how
+/// a body already down lies: the best-voted two, both face up, left a body lying face down a
+/// clip to be turned over into (crowd seed 7: 106 of 151 such hits offered one way only, and a
+/// sixth of all blends turned a lying pelvis more than 90°).
+pub const LYING_CANDIDATES_PER_WAY: usize = 1;
 /// Default decision instant, s (the paper records features 0–0.2 s after contact).
 pub const DEFAULT_DECISION_S: f32 = 0.2;
 /// Default earliest fs, s.
@@ -655,19 +659,9 @@ impl Reactor {
         let mut selection = self.selector.select(&features, self.library.entries.len());
         // Hit while lying on the ground: the classifier's examples all stand, so its choice is
         // replaced by the entries that end lying (the falls; their exit is the get-up), the
-        // most voted first.
+        // most voted first, for each way of lying.
         if live.first().is_some_and(|f| self.is_lying(&f.pose)) {
-            let ends_lying = |k: &usize| matches!(self.entry_exits[*k][0].to, MotionRef::GetUp(_));
-            let mut lying = Vec::with_capacity(LYING_CANDIDATES);
-            let voted_first = selection.votes.iter().map(|v| v.0);
-            for k in voted_first
-                .chain(0..self.library.entries.len())
-                .filter(ends_lying)
-            {
-                if lying.len() < LYING_CANDIDATES && !lying.contains(&k) {
-                    lying.push(k);
-                }
-            }
+            let lying = self.lying_candidates(&selection.votes);
             if !lying.is_empty() {
                 selection.candidates = lying;
             }
@@ -713,6 +707,31 @@ impl Reactor {
                 body_data,
             },
         ))
+    }
+
+    /// The entries aligned for a hit on a character lying on the ground: of the entries that
+    /// end lying (the falls), [`LYING_CANDIDATES_PER_WAY`] for each get-up they end in (each
+    /// way of lying: face down, face up), the most voted (`votes`: entry, votes) first, then
+    /// in entry order. Empty when no entry ends lying.
+    pub fn lying_candidates(&self, votes: &[(usize, f32)]) -> Vec<usize> {
+        let getup = |k: usize| match self.entry_exits.get(k).and_then(|e| e.first()) {
+            Some(Exit {
+                to: MotionRef::GetUp(g),
+                ..
+            }) => Some(*g),
+            _ => None,
+        };
+        let mut lying =
+            Vec::with_capacity(LYING_CANDIDATES_PER_WAY * self.library.getup_motions.len());
+        let voted_first = votes.iter().map(|v| v.0);
+        for k in voted_first.chain(0..self.library.entries.len()) {
+            let Some(g) = getup(k) else { continue };
+            let same_way = lying.iter().filter(|&&j| getup(j) == Some(g)).count();
+            if same_way < LYING_CANDIDATES_PER_WAY && !lying.contains(&k) {
+                lying.push(k);
+            }
+        }
+        lying
     }
 
     /// The selector's choice for a feature vector (the shared selector).
