@@ -246,6 +246,7 @@ pub fn cmd_respond(
         }),
         "regret": regret,
         "selection": choice.name(),
+        "widened": reaction.widened,
         "votes": reaction.votes.iter().take(5).map(|(k, v)| json!({"entry": names[*k], "votes": v})).collect::<Vec<_>>(),
         "timings_ms": {"physics": t.physics, "features": t.features, "classify": t.classify, "align": t.align, "blend": t.blend, "total": t.total, "exhaustive": t.exhaustive},
         "frames": whole.frame_count(),

@@ -715,6 +715,12 @@ fn settings_outside_their_ranges_are_typed_errors_naming_the_setting() {
     let mut c = d();
     c.ball_lifetime_s = f32::INFINITY;
     cases.push((c, "reactor", "ball_lifetime_s"));
+    let mut c = d();
+    c.widen.as_mut().unwrap().above_error = -1.0;
+    cases.push((c, "reactor", "widen.above_error"));
+    let mut c = d();
+    c.widen.as_mut().unwrap().refined_entries = 0;
+    cases.push((c, "reactor", "widen.refined_entries"));
     for (config, want_section, want_field) in cases {
         match build(config) {
             Err(RuntimeError::Config { section, source }) => {
@@ -928,4 +934,66 @@ fn a_body_lying_face_down_hit_again_aligns_a_fall_that_ends_face_down() {
             "push {k}: {events:?}"
         );
     }
+}
+
+/// A decision track that replays a library clip from just before its onset, aligned with a
+/// poorly fitting candidate: widening finds the clip itself (D ≈ 0, the known optimum), and
+/// without widening the candidate stays. A well-fitting candidate is not widened.
+#[test]
+fn a_poorly_fitting_candidate_is_widened_to_the_entry_that_fits() {
+    use recoil::response::align::MotionFeatures;
+    let reactor = reactor();
+    let library = &reactor.library;
+    let find = |name: &str| {
+        library
+            .entries
+            .iter()
+            .position(|e| e.name == name && !e.mirrored)
+            .expect("entry")
+    };
+    let fall = find("fall_forward");
+    let clip = &library.entries[fall].clip;
+    let fps = clip.fps();
+    let onset = (library.entries[fall].onset_s * fps).round() as usize;
+    let first = onset.saturating_sub(6);
+    let frames = (reactor.track_s() * fps).ceil() as usize + 1;
+    let poses = &clip.poses()[first..first + frames];
+    let track = MotionFeatures::new("replay", &library.character, poses, fps).unwrap();
+
+    // The candidate that fits the fall worst.
+    let poor = (0..library.entries.len())
+        .filter(|&k| library.entries[k].name != "fall_forward")
+        .map(|k| reactor.align_candidates(&track, &[k]).unwrap())
+        .max_by(|a, b| a.error.total_cmp(&b.error))
+        .unwrap();
+    let limit = reactor
+        .config
+        .widen
+        .expect("widening on by default")
+        .above_error;
+    assert!(poor.error > limit, "the worst fit has D {}", poor.error);
+    let (best, widened) = reactor.align_choice(&track, &[poor.clip]).unwrap();
+    assert!(widened);
+    assert_eq!(
+        best.clip, fall,
+        "widened to {}",
+        library.entries[best.clip].name
+    );
+    assert!(best.error < 1e-3, "D {}", best.error);
+
+    let (same, widened) = reactor.align_choice(&track, &[fall]).unwrap();
+    assert!(!widened && same.clip == fall && same.error < 1e-3);
+
+    let config = ReactorConfig {
+        widen: None,
+        ..ReactorConfig::default()
+    };
+    let narrow = Reactor::new(
+        library.clone(),
+        Box::new(DefaultSelector::new(1).unwrap()),
+        config,
+    )
+    .unwrap();
+    let (kept, widened) = narrow.align_choice(&track, &[poor.clip]).unwrap();
+    assert!(!widened && kept.clip == poor.clip);
 }

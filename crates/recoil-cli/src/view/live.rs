@@ -48,6 +48,8 @@ pub struct Reaction {
     pub fs: f32,
     pub fm: f32,
     pub error: f32,
+    /// Every entry was aligned (the selector's candidates fitted poorly).
+    pub widened: bool,
     /// The selector's best entries and their votes, most first.
     pub votes: Vec<(String, f32)>,
     /// The decision's cost (features + classify + look-ahead + align), ms.
@@ -273,6 +275,7 @@ impl Live {
                     fs,
                     fm,
                     error,
+                    widened,
                     votes,
                     spike_ms,
                 } => {
@@ -294,6 +297,7 @@ impl Live {
                         fs,
                         fm,
                         error,
+                        widened,
                         votes: votes
                             .iter()
                             .filter(|(k, _)| *k < names.len())

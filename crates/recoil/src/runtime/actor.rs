@@ -202,6 +202,9 @@ pub enum EventKind {
         fs: f32,
         fm: f32,
         error: f32,
+        /// Every entry was aligned: the selector's candidates fitted poorly
+        /// ([`crate::runtime::ReactorConfig::widen`]).
+        widened: bool,
         /// The selector's three best (entry, votes); entry `usize::MAX` where fewer voted.
         votes: [(usize, f32); 3],
         /// The decision's cost (features + classify + look-ahead simulation + align), ms.
@@ -769,6 +772,7 @@ impl Actor {
                 fs: decision.fs,
                 fm: decision.fm,
                 error: decision.error,
+                widened: decision.widened,
                 votes,
                 spike_ms: decision.timings.total as f32,
             },

@@ -53,7 +53,7 @@ pub mod stage;
 pub use actor::{Actor, ActorId, ActorState, Event, EventKind, Playback};
 pub use reactor::{
     Decision, DecisionTimings, DecisionTrack, DefaultSelector, Exit, MotionRef, Reactor,
-    ReactorConfig,
+    ReactorConfig, WidenConfig,
 };
 pub use stage::{ActorSpec, BallId, Stage, StageStats, StepReport, Throw};
 

@@ -78,6 +78,9 @@ pub struct ReactorConfig {
     /// A hit during a blend shows the simulation by blending into it from the last output over
     /// this long, s: see [`DEFAULT_REHIT_BLEND_S`].
     pub rehit_blend_s: f32,
+    /// When the selector's candidates fit poorly, every entry is aligned (none: the
+    /// selector's candidates only).
+    pub widen: Option<WidenConfig>,
     /// Also run the exhaustive search at each decision (for the regret; slow).
     pub with_exhaustive: bool,
     /// A clip that ends with the pelvis lower than this is lying down: a get-up follows, m.
@@ -135,6 +138,47 @@ pub const DEFAULT_FREE_HIT_S: f32 = 0.1;
 /// body's foot turned 157° in a clip frame, seed 7), a third of the crowd's turns over 45° in
 /// the 0.1 s after a contact.
 pub const DEFAULT_REHIT_BLEND_S: f32 = 0.1;
+/// When and how a decision looks past the selector's candidates ([`ReactorConfig::widen`]):
+/// where the best of them aligns with a window error (D) above `above_error`, every other entry
+/// is screened by the search's grid alone (its best grid point's D, no BFGS), and the
+/// `refined_entries` best of those get the whole optimised search; the best alignment of all
+/// is kept.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct WidenConfig {
+    /// Window error D above which the selector's choice is widened. See
+    /// [`DEFAULT_WIDEN_ABOVE_ERROR`].
+    pub above_error: f32,
+    /// Screened entries given the whole search. See [`DEFAULT_WIDEN_REFINED_ENTRIES`].
+    pub refined_entries: usize,
+}
+
+impl Default for WidenConfig {
+    fn default() -> Self {
+        WidenConfig {
+            above_error: DEFAULT_WIDEN_ABOVE_ERROR,
+            refined_entries: DEFAULT_WIDEN_REFINED_ENTRIES,
+        }
+    }
+}
+
+/// Default [`WidenConfig::above_error`]: the crowd's decisions (100 actors, 10 s, seed 7)
+/// align with D median 8.3, p90 15.8; above 14 (one decision in nine, mostly repeat hits on
+/// falling or lying bodies) the selector's pick fits poorly, and another entry fits (on seed
+/// 7, D 17.4 → 1.3 at best, 14.5 → 14.1 at worst; the winner is anywhere in the votes, from
+/// the 2nd to the 16th). A poor fit's blend drives the body toward a far pose: legs swung
+/// through the floor or pinched together (crowd seed 6, a foot at 35 m/s with D 17.8). Over 12
+/// seeds (7, 9, 2, 11, 6, 3, 10, 1, 12–15), side by side with no widening: pops over 25° 2585
+/// → 2158, float frames 81 → 83, explosions 2 → 1; got up 260 → 311, back to base 1789 → 1662
+/// (more falls). On 6 of them, aligning every entry fully instead of screening: the same
+/// choices on seed 7, pops 1111 against 1106; widening above 10: pops 1109, floats 81 (against
+/// 43); above 18: 1234 / 42; always: 1091 / 52. The price is the per-hit spike: seed 7 p99
+/// 0.84–0.94 → 2.7–3.2 ms (screening 16 entries; aligning them fully: 4.3–6.2 ms).
+pub const DEFAULT_WIDEN_ABOVE_ERROR: f32 = 14.0;
+/// Default [`WidenConfig::refined_entries`]: on seed 7 the two best screened entries hold
+/// every choice that aligning all of them fully makes.
+pub const DEFAULT_WIDEN_REFINED_ENTRIES: usize = 2;
+/// Valid [`WidenConfig::above_error`] (window error D).
+pub const WIDEN_ERROR_RANGE: RangeInclusive<f32> = 0.0..=1.0e6;
 /// Default [`ReactorConfig::join_lead_s`], s: none — joined at its onset, a clip moves at
 /// once. Measured with `recoil quality` side by side: a 0.1 s lead played as a late start,
 /// and the pelvis' share of hits moved along the push went 87.8 % → 93.9 % (default set) and
@@ -263,6 +307,14 @@ impl ReactorConfig {
         )?;
         check_range("free_hit_s", self.free_hit_s, seconds)?;
         check_range("rehit_blend_s", self.rehit_blend_s, seconds)?;
+        if let Some(w) = self.widen {
+            check_range("widen.above_error", w.above_error, &WIDEN_ERROR_RANGE)?;
+            check_count(
+                "widen.refined_entries",
+                w.refined_entries,
+                &(1.0..=*SETTING_COUNT_RANGE.end()),
+            )?;
+        }
         check_range(
             "lying_pelvis_height",
             self.lying_pelvis_height,
@@ -322,6 +374,7 @@ impl Default for ReactorConfig {
             max_simulated_turn_rate: DEFAULT_MAX_SIMULATED_TURN_RATE,
             free_hit_s: DEFAULT_FREE_HIT_S,
             rehit_blend_s: DEFAULT_REHIT_BLEND_S,
+            widen: Some(WidenConfig::default()),
             with_exhaustive: false,
             lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,
             getup_join_s: DEFAULT_GETUP_JOIN_S,
@@ -380,6 +433,9 @@ pub struct Decision {
     pub fm: f32,
     /// Window error there.
     pub error: f32,
+    /// The selector's candidates fitted worse than [`ReactorConfig::widen`] allows, so
+    /// every entry was aligned.
+    pub widened: bool,
     /// The selector's (entry, votes), most first.
     pub votes: Vec<(usize, f32)>,
     /// The exhaustive optimum over every entry ([`ReactorConfig::with_exhaustive`]).
@@ -408,6 +464,8 @@ pub struct DecisionTimings {
 #[derive(Clone, Debug)]
 pub struct DecisionTrack {
     pub track: Track,
+    /// The character lay on the ground at contact ([`Reactor::candidates`]).
+    pub lying: bool,
     pub features: Vec<f32>,
     pub body_data: MotionFeatures,
 }
@@ -656,16 +714,8 @@ impl Reactor {
         let features = self.config.features.extract(&live_track)?;
         timings.features = ms(t);
         let t = Instant::now();
-        let mut selection = self.selector.select(&features, self.library.entries.len());
-        // Hit while lying on the ground: the classifier's examples all stand, so its choice is
-        // replaced by the entries that end lying (the falls; their exit is the get-up), the
-        // most voted first, for each way of lying.
-        if live.first().is_some_and(|f| self.is_lying(&f.pose)) {
-            let lying = self.lying_candidates(&selection.votes);
-            if !lying.is_empty() {
-                selection.candidates = lying;
-            }
-        }
+        let lying = live.first().is_some_and(|f| self.is_lying(&f.pose));
+        let selection = self.candidates(&features, lying);
         timings.classify = ms(t);
 
         let t = Instant::now();
@@ -676,8 +726,7 @@ impl Reactor {
         let track = foresight.track.clone();
         let poses: Vec<Pose> = track.frames.iter().map(|f| f.pose).collect();
         let body_data = MotionFeatures::new("simulation", &self.library.character, &poses, fps)?;
-        let best = self.align_candidates(&body_data, &selection.candidates);
-        let best = best?;
+        let (best, widened) = self.align_choice(&body_data, &selection.candidates)?;
         timings.align = ms(t);
         timings.total = ms(start);
         let t = Instant::now();
@@ -697,12 +746,14 @@ impl Reactor {
                 fs: best.fs,
                 fm: best.fm,
                 error: best.error,
+                widened,
                 votes: selection.votes,
                 exhaustive,
                 timings,
             },
             DecisionTrack {
                 track,
+                lying,
                 features,
                 body_data,
             },
@@ -734,9 +785,63 @@ impl Reactor {
         lying
     }
 
-    /// The selector's choice for a feature vector (the shared selector).
-    pub fn select(&self, features: &[f32]) -> crate::response::Selection {
-        self.selector.select(features, self.library.entries.len())
+    /// The entries to align for a hit with the full feature vector `features`: the
+    /// selector's choice, or for a character `lying` on the ground at contact (the
+    /// classifier's examples all stand) [`Reactor::lying_candidates`], the falls (when the
+    /// library has any).
+    pub fn candidates(&self, features: &[f32], lying: bool) -> crate::response::Selection {
+        let mut selection = self.selector.select(features, self.library.entries.len());
+        if lying {
+            let falls = self.lying_candidates(&selection.votes);
+            if !falls.is_empty() {
+                selection.candidates = falls;
+            }
+        }
+        selection
+    }
+
+    /// The reaction aligned on a decision track: the best optimised alignment among
+    /// `candidates`, or, where that fits poorly ([`ReactorConfig::widen`]), the best after
+    /// screening every other entry (`true`: widened).
+    pub fn align_choice(
+        &self,
+        body_data: &MotionFeatures,
+        candidates: &[usize],
+    ) -> Result<(Alignment, bool), RuntimeError> {
+        let best = self.align_candidates(body_data, candidates)?;
+        let Some(widen) = self.config.widen.filter(|w| best.error > w.above_error) else {
+            return Ok((best, false));
+        };
+        let grid_only = SearchConfig {
+            refined_starts: 1,
+            bfgs_iterations: 0,
+            polish_radius: 0,
+            ..self.config.search
+        };
+        let mut screened = Vec::with_capacity(self.entries.len());
+        for (k, clip) in self.entries.iter().enumerate() {
+            if !candidates.contains(&k) {
+                let span = self.fs_span();
+                screened.push(optimised(
+                    body_data,
+                    clip,
+                    k,
+                    span,
+                    &self.config.window,
+                    &grid_only,
+                )?);
+            }
+        }
+        screened.sort_by(|a, b| a.error.total_cmp(&b.error));
+        let refine: Vec<usize> = screened
+            .iter()
+            .take(widen.refined_entries)
+            .map(|a| a.clip)
+            .collect();
+        Ok(match self.align_candidates(body_data, &refine) {
+            Ok(wide) if wide.error < best.error => (wide, true),
+            _ => (best, true),
+        })
     }
 
     /// The best optimised alignment among `candidates` on a decision track.

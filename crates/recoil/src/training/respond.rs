@@ -61,6 +61,9 @@ pub struct Reaction {
     pub fm: f32,
     /// Window error there.
     pub error: f32,
+    /// Every entry was aligned, the selector's candidates fitting poorly
+    /// ([`crate::runtime::ReactorConfig::widen`]).
+    pub widened: bool,
     /// The exhaustive optimum over every entry, when asked for.
     pub exhaustive: Option<Alignment>,
     /// The selector's votes (empty for [`crate::response::AllEntries`]).
@@ -473,6 +476,7 @@ impl Responder {
                 fs: d.fs,
                 fm: d.fm,
                 error: d.error,
+                widened: d.widened,
                 exhaustive: d.exhaustive,
                 votes: d.votes.clone(),
             }
@@ -553,8 +557,8 @@ impl Responder {
             .ok_or(RuntimeError::NoCandidates)?;
         let exhaustive_ms = t.elapsed().as_secs_f64() * 1000.0;
         let t = Instant::now();
-        let selection = r.select(&track.features);
-        let best = r.align_candidates(&track.body_data, &selection.candidates)?;
+        let selection = r.candidates(&track.features, track.lying);
+        let (best, _) = r.align_choice(&track.body_data, &selection.candidates)?;
         let optimised_ms = t.elapsed().as_secs_f64() * 1000.0;
         Ok(Some(SearchComparison {
             strategy: self.library().entries[ex.clip].strategy,
