@@ -87,9 +87,9 @@ fn a_hit_walker_reacts_through_every_stage_and_walks_on() {
     assert!(decision.timings.total > 0.0);
 }
 
-#[test]
-fn a_heavy_hit_from_behind_falls_gets_up_and_walks_on() {
-    let mut stage = Stage::new(reactor());
+/// A stage with one walker and a 20 kg ball thrown at it from behind (it falls on its face).
+fn felled_from_behind(reactor: Arc<Reactor>) -> (Stage, ActorId) {
+    let mut stage = Stage::new(reactor);
     let a = stage
         .add_actor(&ActorSpec {
             phase: 0.3,
@@ -103,6 +103,12 @@ fn a_heavy_hit_from_behind_falls_gets_up_and_walks_on() {
         ..Ball::default()
     };
     stage.throw_at(a, &ball).unwrap();
+    (stage, a)
+}
+
+#[test]
+fn a_heavy_hit_from_behind_falls_gets_up_and_walks_on() {
+    let (mut stage, a) = felled_from_behind(reactor());
     let (events, jump) = run(&mut stage, a, 10.0);
     let getup = position(&events, |e| {
         matches!(e, EventKind::Recovering { getup: true })
@@ -805,7 +811,7 @@ fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
 }
 
 #[test]
-fn a_walker_stepping_on_a_resting_ball_kicks_it_and_walks_on() {
+fn a_walker_stepping_on_a_resting_ball_passes_through_it_and_walks_on() {
     // Where the walker's left foot is planted first after half a second.
     let mut probe = Stage::new(reactor());
     let walker = probe.add_actor(&ActorSpec::default()).unwrap();
@@ -832,8 +838,15 @@ fn a_walker_stepping_on_a_resting_ball_kicks_it_and_walks_on() {
         })
         .unwrap();
     let (events, _) = run(&mut stage, walker, 1.5);
+    // A ball too slow to hit is not pushed by a character playing motion: pressed into the
+    // floor (or into a lying character) by a kinematic foot, it flung what it was wedged
+    // against. Before, the foot kicked it more than 5 cm.
     let (_, ball, _) = stage.balls().next().expect("the ball");
-    assert!(ball.distance(at) > 0.05, "the foot never touched the ball");
+    assert!(
+        ball.distance(at) < 0.01,
+        "the ball moved {} m",
+        ball.distance(at)
+    );
     let (finite, calm) = stage.body_health(stage.actor(walker).unwrap(), 30.0);
     assert!(finite && calm, "a body was flung");
     assert!(
@@ -880,20 +893,7 @@ fn a_body_lying_face_down_hit_again_aligns_a_fall_that_ends_face_down() {
     // with a fall that ends the same way (before: the two best-voted falls, often both ending
     // face up, and the blend turned the lying body over in a third of a second).
     let r = reactor();
-    let mut stage = Stage::new(r.clone());
-    let a = stage
-        .add_actor(&ActorSpec {
-            phase: 0.3,
-            ..ActorSpec::default()
-        })
-        .unwrap();
-    let ball = Ball {
-        mass: 20.0,
-        speed: 9.0,
-        launch_azimuth: 180.0,
-        ..Ball::default()
-    };
-    stage.throw_at(a, &ball).unwrap();
+    let (mut stage, a) = felled_from_behind(r.clone());
     let mut lying_for = 0;
     for _ in 0..600 {
         stage.step(FRAME).unwrap();

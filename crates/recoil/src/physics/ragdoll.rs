@@ -101,34 +101,47 @@ pub fn self_collides(a: Body, b: Body) -> bool {
 /// touch; a kinematic character's bodies only *push* a simulated one when they strike
 /// ([`Ragdoll::set_striking`]) — otherwise the contact is reported (the runtime reads it as a
 /// hit) but not solved, so a clip played kinematically through a fallen body cannot shove it
-/// with infinite mass.
-pub struct RagdollHooks;
+/// with infinite mass. Nor does it push a ball too slow to hit it (`min_ball_speed`, by
+/// [`ball_hit_speed`]): a walker's foot pressed a resting ball into the floor, or into a lying
+/// character's arm, and the solver flung what was wedged against it at 35–68 m/s (crowd seeds
+/// 13 and 14).
+pub struct RagdollHooks {
+    /// A ball coming at a body of a character playing motion slower than this is not pushed
+    /// by it, m/s (the runtime's [`crate::runtime::ReactorConfig::min_hit_speed`]: a touch that
+    /// is no hit is not solved either).
+    pub min_ball_speed: f32,
+}
+
+/// How fast a ball moving at `ball` comes at a character's body moving at `body`, m/s: the
+/// lesser of its own speed and its speed relative to the body (a ball resting on a character,
+/// carried along by its motion or kicked by it is not thrown at it).
+pub fn ball_hit_speed(ball: Vec3, body: Vec3) -> f32 {
+    ball.length().min((ball - body).length())
+}
 
 impl PhysicsHooks for RagdollHooks {
     fn filter_contact_pair(&self, context: &PairFilterContext) -> Option<SolverFlags> {
         let data = |h: ColliderHandle| context.colliders[h].user_data;
         let (d1, d2) = (data(context.collider1), data(context.collider2));
-        let (
-            Owner::Ragdoll {
-                tag: a,
-                body: body_a,
-            },
-            Owner::Ragdoll {
-                tag: b,
-                body: body_b,
-            },
-        ) = (Owner::from_user_data(d1), Owner::from_user_data(d2))
-        else {
-            return Some(SolverFlags::COMPUTE_RIGID_IMPULSES);
-        };
-        let kinematic = |h: Option<RigidBodyHandle>| {
-            h.and_then(|h| context.bodies.get(h))
-                .is_some_and(|b| b.is_kinematic())
-        };
+        let body = |h: Option<RigidBodyHandle>| h.and_then(|h| context.bodies.get(h));
+        let (r1, r2) = (body(context.rigid_body1), body(context.rigid_body2));
         let (k1, k2) = (
-            kinematic(context.rigid_body1),
-            kinematic(context.rigid_body2),
+            r1.is_some_and(|b| b.is_kinematic()),
+            r2.is_some_and(|b| b.is_kinematic()),
         );
+        let solved = Some(SolverFlags::COMPUTE_RIGID_IMPULSES);
+        let (a, body_a, b, body_b) = match (Owner::from_user_data(d1), Owner::from_user_data(d2)) {
+            (Owner::Ragdoll { tag: a, body: ba }, Owner::Ragdoll { tag: b, body: bb }) => {
+                (a, ba, b, bb)
+            }
+            (Owner::Striker(_), Owner::Ragdoll { .. }) if k2 => {
+                return self.ball_on_motion(r1, r2);
+            }
+            (Owner::Ragdoll { .. }, Owner::Striker(_)) if k1 => {
+                return self.ball_on_motion(r2, r1);
+            }
+            _ => return solved,
+        };
         if a == b {
             return (!k1 && !k2 && self_collides(body_a, body_b))
                 .then_some(SolverFlags::COMPUTE_RIGID_IMPULSES);
@@ -137,7 +150,26 @@ impl PhysicsHooks for RagdollHooks {
         if k1 != k2 && !pushes {
             return Some(SolverFlags::empty());
         }
-        Some(SolverFlags::COMPUTE_RIGID_IMPULSES)
+        solved
+    }
+}
+
+impl RagdollHooks {
+    /// A ball touching a body of a character playing motion: solved unless too slow to hit.
+    fn ball_on_motion(
+        &self,
+        ball: Option<&RigidBody>,
+        body: Option<&RigidBody>,
+    ) -> Option<SolverFlags> {
+        let speed = match (ball, body) {
+            (Some(ball), Some(body)) => ball_hit_speed(ball.linvel(), body.linvel()),
+            _ => f32::INFINITY,
+        };
+        Some(if speed < self.min_ball_speed {
+            SolverFlags::empty()
+        } else {
+            SolverFlags::COMPUTE_RIGID_IMPULSES
+        })
     }
 }
 
@@ -318,9 +350,14 @@ impl World {
 
     /// Advances the world one step.
     pub fn step(&mut self) {
+        // One character and no balls.
+        let hooks = RagdollHooks {
+            min_ball_speed: 0.0,
+        };
         step_state(
             &mut self.pipeline,
             &self.params,
+            &hooks,
             self.config.gravity,
             &mut self.state,
         );
@@ -488,10 +525,11 @@ pub fn insert_ground(state: &mut WorldState, config: &PhysicsConfig) -> Collider
     )
 }
 
-/// Advances `state` one step of `params.dt` with the ragdoll contact filter ([`RagdollHooks`]).
+/// Advances `state` one step of `params.dt` with the ragdoll contact filter `hooks`.
 pub fn step_state(
     pipeline: &mut PhysicsPipeline,
     params: &IntegrationParameters,
+    hooks: &RagdollHooks,
     gravity: Vec3,
     s: &mut WorldState,
 ) {
@@ -507,7 +545,7 @@ pub fn step_state(
         &mut s.multibody_joints,
         &mut s.soft_bodies,
         &mut s.ccd_solver,
-        &RagdollHooks,
+        hooks,
         &(),
     );
     s.time += params.dt;

@@ -8,8 +8,8 @@ use crate::character::{BODY_COUNT, Character};
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
 use crate::physics::impact::spawn_ball;
 use crate::physics::ragdoll::{
-    Owner, PhysicsConfig, Ragdoll, WorldState, empty_state, insert_ground, insert_ragdoll,
-    step_state,
+    Owner, PhysicsConfig, Ragdoll, RagdollHooks, WorldState, empty_state, insert_ground,
+    insert_ragdoll, step_state,
 };
 use crate::physics::track::{Track, TrackFrame};
 use crate::runtime::actor::Playback;
@@ -182,6 +182,9 @@ impl Foresight {
             step_state(
                 &mut self.pipeline,
                 &self.params,
+                &RagdollHooks {
+                    min_ball_speed: reactor.config.min_hit_speed,
+                },
                 self.gravity,
                 &mut self.state,
             );
