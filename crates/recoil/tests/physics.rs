@@ -317,3 +317,63 @@ fn an_opponents_punch_lands_on_the_chest() {
     };
     assert!(simulate(&bad).is_err());
 }
+
+/// How deep a character playing motion presses a 5 kg ball resting on the floor when it comes
+/// down on it, standing, its left ankle over the ball (1 cm a step for 20 steps), with the
+/// contact filter `hooks`: the ball's press under the floor at its deepest, m.
+fn press_on_a_resting_ball(hooks: &recoil::physics::ragdoll::RagdollHooks) -> f32 {
+    use recoil::motion::forward_kinematics;
+    use recoil::physics::impact::spawn_ball;
+    use recoil::physics::ragdoll::{Owner, empty_state, insert_ground, insert_ragdoll, step_state};
+    let lib = library();
+    let c = &lib.character;
+    let config = PhysicsConfig::default();
+    let mut state = empty_state();
+    insert_ground(&mut state, &config);
+    let mut pose = lib.base_motions[0].clip.sample(0.0);
+    let radius = 0.11;
+    let ankle = forward_kinematics(c, &pose)[Body::FootL.index()].position;
+    // The ankle starts 12 cm over the ball's top.
+    pose.root_position.y += 2.0 * radius + 0.12 - ankle.y;
+    let ragdoll = insert_ragdoll(&mut state, c, &pose, &config, 0);
+    let ball = spawn_ball(
+        &mut state,
+        5.0,
+        radius,
+        glam::Vec3::new(ankle.x, radius, ankle.z),
+        glam::Vec3::ZERO,
+        Owner::Striker(0),
+    );
+    let params = config.integration_parameters();
+    let mut pipeline = rapier3d::prelude::PhysicsPipeline::new();
+    let mut deepest = 0.0f32;
+    for _ in 0..20 {
+        pose.root_position.y -= 0.01;
+        ragdoll.set_kinematic_targets(&mut state, &forward_kinematics(c, &pose));
+        step_state(&mut pipeline, &params, hooks, config.gravity, &mut state);
+        let y = state.bodies[ball.body].translation().y;
+        deepest = deepest.max(radius - y);
+    }
+    deepest
+}
+
+/// Pushed with infinite mass, a ball under a character playing motion went into the floor (4 cm
+/// under a lying arm in crowd seed 13, then the arm was flung at 35 m/s); past
+/// `max_ball_press` it is no longer pushed.
+#[test]
+fn a_character_playing_motion_does_not_press_a_ball_into_the_floor() {
+    use recoil::physics::ragdoll::RagdollHooks;
+    let limit = recoil::runtime::ReactorConfig::default().max_ball_press;
+    let limited = press_on_a_resting_ball(&RagdollHooks {
+        max_ball_press: limit,
+    });
+    let unlimited = press_on_a_resting_ball(&RagdollHooks {
+        max_ball_press: f32::INFINITY,
+    });
+    println!("deepest press: {limited} m limited, {unlimited} m unlimited");
+    assert!(
+        unlimited > 3.0 * limit,
+        "the test never pressed the ball: {unlimited} m"
+    );
+    assert!(limited < 2.0 * limit, "pressed {limited} m under the floor");
+}

@@ -722,6 +722,9 @@ fn settings_outside_their_ranges_are_typed_errors_naming_the_setting() {
     c.ball_lifetime_s = f32::INFINITY;
     cases.push((c, "reactor", "ball_lifetime_s"));
     let mut c = d();
+    c.max_ball_press = f32::NAN;
+    cases.push((c, "reactor", "max_ball_press"));
+    let mut c = d();
     c.widen.as_mut().unwrap().above_error = -1.0;
     cases.push((c, "reactor", "widen.above_error"));
     let mut c = d();
@@ -811,7 +814,7 @@ fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
 }
 
 #[test]
-fn a_walker_stepping_on_a_resting_ball_passes_through_it_and_walks_on() {
+fn a_walker_stepping_on_a_resting_ball_kicks_it_and_walks_on() {
     // Where the walker's left foot is planted first after half a second.
     let mut probe = Stage::new(reactor());
     let walker = probe.add_actor(&ActorSpec::default()).unwrap();
@@ -838,15 +841,8 @@ fn a_walker_stepping_on_a_resting_ball_passes_through_it_and_walks_on() {
         })
         .unwrap();
     let (events, _) = run(&mut stage, walker, 1.5);
-    // A ball too slow to hit is not pushed by a character playing motion: pressed into the
-    // floor (or into a lying character) by a kinematic foot, it flung what it was wedged
-    // against. Before, the foot kicked it more than 5 cm.
     let (_, ball, _) = stage.balls().next().expect("the ball");
-    assert!(
-        ball.distance(at) < 0.01,
-        "the ball moved {} m",
-        ball.distance(at)
-    );
+    assert!(ball.distance(at) > 0.05, "the foot never touched the ball");
     let (finite, calm) = stage.body_health(stage.actor(walker).unwrap(), 30.0);
     assert!(finite && calm, "a body was flung");
     assert!(

@@ -101,22 +101,16 @@ pub fn self_collides(a: Body, b: Body) -> bool {
 /// touch; a kinematic character's bodies only *push* a simulated one when they strike
 /// ([`Ragdoll::set_striking`]) — otherwise the contact is reported (the runtime reads it as a
 /// hit) but not solved, so a clip played kinematically through a fallen body cannot shove it
-/// with infinite mass. Nor does it push a ball too slow to hit it (`min_ball_speed`, by
-/// [`ball_hit_speed`]): a walker's foot pressed a resting ball into the floor, or into a lying
-/// character's arm, and the solver flung what was wedged against it at 35–68 m/s (crowd seeds
-/// 13 and 14).
+/// with infinite mass. Nor does it push a ball already pressed into the floor deeper than
+/// `max_ball_press`: with infinite mass it pressed a resting ball into the floor, under a lying
+/// character's arm or against a lying leg, and when the character turned dynamic the solver
+/// flung what was wedged against it at 25–35 m/s (crowd seeds 10 and 13). Balls are kicked as
+/// before; one pressed in pops back out before it is pushed again.
 pub struct RagdollHooks {
-    /// A ball coming at a body of a character playing motion slower than this is not pushed
-    /// by it, m/s (the runtime's [`crate::runtime::ReactorConfig::min_hit_speed`]: a touch that
-    /// is no hit is not solved either).
-    pub min_ball_speed: f32,
-}
-
-/// How fast a ball moving at `ball` comes at a character's body moving at `body`, m/s: the
-/// lesser of its own speed and its speed relative to the body (a ball resting on a character,
-/// carried along by its motion or kicked by it is not thrown at it).
-pub fn ball_hit_speed(ball: Vec3, body: Vec3) -> f32 {
-    ball.length().min((ball - body).length())
+    /// A ball whose lowest point is this far under the floor (y = 0) or more is not pushed by
+    /// a character playing motion, m (the runtime's
+    /// [`crate::runtime::ReactorConfig::max_ball_press`]).
+    pub max_ball_press: f32,
 }
 
 impl PhysicsHooks for RagdollHooks {
@@ -135,10 +129,10 @@ impl PhysicsHooks for RagdollHooks {
                 (a, ba, b, bb)
             }
             (Owner::Striker(_), Owner::Ragdoll { .. }) if k2 => {
-                return self.ball_on_motion(r1, r2);
+                return self.ball_on_motion(&context.colliders[context.collider1]);
             }
             (Owner::Ragdoll { .. }, Owner::Striker(_)) if k1 => {
-                return self.ball_on_motion(r2, r1);
+                return self.ball_on_motion(&context.colliders[context.collider2]);
             }
             _ => return solved,
         };
@@ -155,17 +149,14 @@ impl PhysicsHooks for RagdollHooks {
 }
 
 impl RagdollHooks {
-    /// A ball touching a body of a character playing motion: solved unless too slow to hit.
-    fn ball_on_motion(
-        &self,
-        ball: Option<&RigidBody>,
-        body: Option<&RigidBody>,
-    ) -> Option<SolverFlags> {
-        let speed = match (ball, body) {
-            (Some(ball), Some(body)) => ball_hit_speed(ball.linvel(), body.linvel()),
-            _ => f32::INFINITY,
-        };
-        Some(if speed < self.min_ball_speed {
+    /// A ball touching a body of a character playing motion: solved unless pressed into the
+    /// floor.
+    fn ball_on_motion(&self, ball: &Collider) -> Option<SolverFlags> {
+        let press = ball
+            .shape()
+            .as_ball()
+            .map_or(0.0, |b| b.radius - ball.translation().y);
+        Some(if press >= self.max_ball_press {
             SolverFlags::empty()
         } else {
             SolverFlags::COMPUTE_RIGID_IMPULSES
@@ -352,7 +343,7 @@ impl World {
     pub fn step(&mut self) {
         // One character and no balls.
         let hooks = RagdollHooks {
-            min_ball_speed: 0.0,
+            max_ball_press: f32::INFINITY,
         };
         step_state(
             &mut self.pipeline,

@@ -183,7 +183,7 @@ impl Foresight {
                 &mut self.pipeline,
                 &self.params,
                 &RagdollHooks {
-                    min_ball_speed: reactor.config.min_hit_speed,
+                    max_ball_press: reactor.config.max_ball_press,
                 },
                 self.gravity,
                 &mut self.state,

@@ -103,6 +103,9 @@ pub struct ReactorConfig {
     /// A ball slower than this (relative to the body it touches) cannot hit a character still
     /// playing motion, m/s.
     pub min_hit_speed: f32,
+    /// A ball pressed into the floor this deep or more is not pushed by a character playing
+    /// motion, m ([`crate::physics::ragdoll::RagdollHooks`]). See [`DEFAULT_MAX_BALL_PRESS`].
+    pub max_ball_press: f32,
     /// Private look-ahead steps run per live physics step after a contact: enough that the
     /// whole search span (≈ 1.13 s) is simulated before the decision (0.2 s).
     pub foresight_steps_per_step: u32,
@@ -220,6 +223,14 @@ pub const DEFAULT_REHIT_COOLDOWN_S: f32 = 0.4;
 /// Default slowest hitting ball, m/s: a ball rolling slower than a brisk walk — kicked about by
 /// the character's own get-up — is no hit (the slowest throws, 3 m/s, arrive faster).
 pub const DEFAULT_MIN_HIT_SPEED: f32 = 2.0;
+/// Default [`ReactorConfig::max_ball_press`], m: twice the solver's allowed overlap (5 mm).
+/// Crowd seed 13: a lying character's clip pressed a resting ball 4 cm into the floor under its
+/// arm, a push made it dynamic, and the arm flew at 35 m/s. Over 12 seeds side by side with
+/// no limit: explosions 1 → 1 (seed 13's gone; seed 11's new, a lookahead toward a clip that
+/// fits nothing, D 35), pops over 25° 2158 → 2214, float frames 83 → 83. Not pushing a ball
+/// too slow to hit at all (walkers walking through resting balls) had 0 explosions, pops 2129,
+/// floats 86, but the overlap shows wherever balls lie.
+pub const DEFAULT_MAX_BALL_PRESS: f32 = 0.01;
 /// Default look-ahead steps per live step: the 1.17 s look-ahead (0.8 s of search span and an
 /// 11-frame window) in 24 live steps (0.19 s at 120 Hz), before the decision at 0.2 s.
 pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 6;
@@ -330,6 +341,7 @@ impl ReactorConfig {
         check_range("hit_impulse_ns", self.hit_impulse_ns, &HIT_IMPULSE_RANGE_NS)?;
         check_range("rehit_cooldown_s", self.rehit_cooldown_s, seconds)?;
         check_range("min_hit_speed", self.min_hit_speed, &MIN_HIT_SPEED_RANGE)?;
+        check_range("max_ball_press", self.max_ball_press, &SETTING_LENGTH_RANGE)?;
         check_count(
             "foresight_steps_per_step",
             self.foresight_steps_per_step as usize,
@@ -385,6 +397,7 @@ impl Default for ReactorConfig {
             hit_impulse_ns: DEFAULT_HIT_IMPULSE_NS,
             rehit_cooldown_s: DEFAULT_REHIT_COOLDOWN_S,
             min_hit_speed: DEFAULT_MIN_HIT_SPEED,
+            max_ball_press: DEFAULT_MAX_BALL_PRESS,
             foresight_steps_per_step: DEFAULT_FORESIGHT_STEPS_PER_STEP,
             foresight_physics: PhysicsConfig {
                 rate_hz: DEFAULT_FORESIGHT_RATE_HZ,

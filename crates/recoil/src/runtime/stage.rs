@@ -11,8 +11,8 @@ use crate::physics::impact::{
 };
 use crate::physics::opponent::{Opponent, PunchPlacement, punch_placement};
 use crate::physics::ragdoll::{
-    Owner, RagdollHooks, WorldState, ball_hit_speed, empty_state, insert_ground, insert_ragdoll,
-    remove_body, step_state,
+    Owner, RagdollHooks, WorldState, empty_state, insert_ground, insert_ragdoll, remove_body,
+    step_state,
 };
 use crate::physics::simulate::{Health, check_health};
 use crate::physics::track::TrackFrame;
@@ -569,7 +569,7 @@ impl Stage {
                     continue;
                 };
                 let a = &self.actors[i];
-                let speed = ball_hit_speed(
+                let speed = hit_speed(
                     ball.incoming,
                     self.state.bodies[a.ragdoll.bodies[body.index()]].linvel(),
                 );
@@ -586,7 +586,7 @@ impl Stage {
         let (pipeline, params, state) = (&mut self.pipeline, &self.params, &mut self.state);
         let gravity = r.config.physics.gravity;
         let hooks = RagdollHooks {
-            min_ball_speed: r.config.min_hit_speed,
+            max_ball_press: r.config.max_ball_press,
         };
         let running = self
             .actors
@@ -723,7 +723,7 @@ impl Stage {
                         .balls
                         .iter()
                         .find(|b| b.id.0 == ball)
-                        .map_or(0.0, |b| ball_hit_speed(b.incoming, touched));
+                        .map_or(0.0, |b| hit_speed(b.incoming, touched));
                     // A ball at rest is kicked, not a hit; a flying one hits a character still
                     // playing motion (the cast missed it), and a simulated one hard enough.
                     let hit = if self.actors[i].is_dynamic() {
@@ -735,10 +735,10 @@ impl Stage {
                     if hit {
                         self.hits.push((i, body, key));
                     } else if !self.actors[i].is_dynamic() {
-                        // Too slow to hit, it stays no hit while it touches (the cooldown):
-                        // a character playing motion passes through it (`RagdollHooks`), and
-                        // when something else makes the character dynamic the solver pushes
-                        // the two apart, which must not read as a hit.
+                        // Kicked, it stays no hit while it touches (the cooldown): a foot
+                        // stepping on a resting ball presses it into the floor at the foot's
+                        // speed, which then read as a hit on a foot pinned against the ball,
+                        // and the solver flung the foot at 68 m/s (crowd seed 14).
                         self.actors[i].last_striker = Some((key, now));
                     }
                     refresh(&mut self.actors, i, key, now, cooldown);
@@ -919,6 +919,14 @@ impl Stage {
         }
         (finite, calm)
     }
+}
+
+/// How fast a ball with `incoming` velocity (before the step) comes at a character's body
+/// moving at `body`, m/s: the lesser of its own speed and its speed relative to the body (a
+/// ball resting on a character, carried along by its motion or kicked by it is not thrown at
+/// it).
+fn hit_speed(incoming: Vec3, body: Vec3) -> f32 {
+    incoming.length().min((incoming - body).length())
 }
 
 /// Thighs, shins and feet.
