@@ -48,7 +48,7 @@ pub struct Reaction {
     pub fs: f32,
     pub fm: f32,
     pub error: f32,
-    /// Every entry was aligned (the selector's candidates fitted poorly).
+    /// Every entry was screened (the selector's candidates fitted poorly).
     pub widened: bool,
     /// The selector's best entries and their votes, most first.
     pub votes: Vec<(String, f32)>,

@@ -202,7 +202,7 @@ pub enum EventKind {
         fs: f32,
         fm: f32,
         error: f32,
-        /// Every entry was aligned: the selector's candidates fitted poorly
+        /// Every entry was screened: the selector's candidates fitted poorly
         /// ([`crate::runtime::ReactorConfig::widen`]).
         widened: bool,
         /// The selector's three best (entry, votes); entry `usize::MAX` where fewer voted.

@@ -78,8 +78,8 @@ pub struct ReactorConfig {
     /// A hit during a blend shows the simulation by blending into it from the last output over
     /// this long, s: see [`DEFAULT_REHIT_BLEND_S`].
     pub rehit_blend_s: f32,
-    /// When the selector's candidates fit poorly, every entry is aligned (none: the
-    /// selector's candidates only).
+    /// When the selector's candidates fit poorly, every other entry is screened and the best
+    /// aligned too ([`WidenConfig`]; none: the selector's candidates only).
     pub widen: Option<WidenConfig>,
     /// Also run the exhaustive search at each decision (for the regret; slow).
     pub with_exhaustive: bool,
@@ -447,7 +447,7 @@ pub struct Decision {
     /// Window error there.
     pub error: f32,
     /// The selector's candidates fitted worse than [`ReactorConfig::widen`] allows, so
-    /// every entry was aligned.
+    /// every entry was screened.
     pub widened: bool,
     /// The selector's (entry, votes), most first.
     pub votes: Vec<(usize, f32)>,

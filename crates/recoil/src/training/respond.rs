@@ -61,7 +61,7 @@ pub struct Reaction {
     pub fm: f32,
     /// Window error there.
     pub error: f32,
-    /// Every entry was aligned, the selector's candidates fitting poorly
+    /// Every entry was screened, the selector's candidates fitting poorly
     /// ([`crate::runtime::ReactorConfig::widen`]).
     pub widened: bool,
     /// The exhaustive optimum over every entry, when asked for.
