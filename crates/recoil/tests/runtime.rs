@@ -767,6 +767,21 @@ fn a_push_between_steps_is_reported_by_the_next_step_once() {
     assert_eq!(contacts(&stage), 0);
 }
 
+/// Pushes `body` of actor `a` at its origin with `impulse` (N·s), steps one frame, and returns
+/// the largest distance any body moved over that frame, m.
+fn push_and_step(stage: &mut Stage, a: ActorId, body: Body, impulse: Vec3) -> f32 {
+    let before = *stage.actor(a).unwrap().bodies();
+    let point = before[body.index()].position;
+    stage.push(a, body, point, impulse).unwrap();
+    stage.step(FRAME).unwrap();
+    let after = *stage.actor(a).unwrap().bodies();
+    before
+        .iter()
+        .zip(&after)
+        .map(|(p, q)| p.position.distance(q.position))
+        .fold(0.0f32, f32::max)
+}
+
 #[test]
 fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
     let mut stage = Stage::new(reactor());
@@ -778,18 +793,7 @@ fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
         blending += usize::from(stage.actor(a).unwrap().state() == ActorState::Blend);
         assert!(stage.time() < 3.0, "the blend never ran");
     }
-    let before = *stage.actor(a).unwrap().bodies();
-    let point = before[Body::Chest.index()].position;
-    stage
-        .push(a, Body::Chest, point, Vec3::new(0.0, 0.0, 20.0))
-        .unwrap();
-    stage.step(FRAME).unwrap();
-    let after = *stage.actor(a).unwrap().bodies();
-    let jump = before
-        .iter()
-        .zip(&after)
-        .map(|(p, q)| p.position.distance(q.position))
-        .fold(0.0f32, f32::max);
+    let jump = push_and_step(&mut stage, a, Body::Chest, Vec3::new(0.0, 0.0, 20.0));
     println!("largest body move over the hit frame: {jump} m");
     assert!(
         jump < 0.05,
@@ -797,18 +801,7 @@ fn a_hit_during_the_blend_moves_on_from_what_is_shown() {
     );
     // A second hit while the output still blends into the simulation moves on from there too.
     stage.step(FRAME).unwrap();
-    let before = *stage.actor(a).unwrap().bodies();
-    let point = before[Body::Stomach.index()].position;
-    stage
-        .push(a, Body::Stomach, point, Vec3::new(20.0, 0.0, 0.0))
-        .unwrap();
-    stage.step(FRAME).unwrap();
-    let after = *stage.actor(a).unwrap().bodies();
-    let jump = before
-        .iter()
-        .zip(&after)
-        .map(|(p, q)| p.position.distance(q.position))
-        .fold(0.0f32, f32::max);
+    let jump = push_and_step(&mut stage, a, Body::Stomach, Vec3::new(20.0, 0.0, 0.0));
     println!("largest body move over the second hit's frame: {jump} m");
     assert!(jump < 0.05, "a body jumped {jump} m at the second hit");
 }

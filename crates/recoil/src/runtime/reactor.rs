@@ -831,15 +831,15 @@ impl Reactor {
             polish_radius: 0,
             ..self.config.search
         };
+        let span = self.fs_span();
         let mut screened = Vec::with_capacity(self.entries.len());
         for (k, clip) in self.entries.iter().enumerate() {
             if !candidates.contains(&k) {
-                let span = self.fs_span();
                 screened.push(optimised(
                     body_data,
                     clip,
                     k,
-                    span,
+                    span.clone(),
                     &self.config.window,
                     &grid_only,
                 )?);
