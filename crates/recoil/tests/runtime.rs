@@ -5,8 +5,8 @@ use glam::Vec3;
 use recoil::library::BaseKind;
 use recoil::physics::{Ball, Opponent};
 use recoil::runtime::{
-    ActorId, ActorSpec, ActorState, DefaultSelector, EventKind, Reactor, ReactorConfig,
-    RuntimeError, Stage, Throw,
+    ActorId, ActorSpec, ActorState, DefaultSelector, DeferConfig, EventKind, Reactor,
+    ReactorConfig, RuntimeError, Stage, Throw,
 };
 use recoil::{Body, Library};
 use std::sync::{Arc, OnceLock};
@@ -730,6 +730,12 @@ fn settings_outside_their_ranges_are_typed_errors_naming_the_setting() {
     let mut c = d();
     c.widen.as_mut().unwrap().refined_entries = 0;
     cases.push((c, "reactor", "widen.refined_entries"));
+    let mut c = d();
+    c.defer.as_mut().unwrap().above_error = f32::NAN;
+    cases.push((c, "reactor", "defer.above_error"));
+    let mut c = d();
+    c.defer.as_mut().unwrap().max_deferrals = 5000;
+    cases.push((c, "reactor", "defer.max_deferrals"));
     for (config, want_section, want_field) in cases {
         match build(config) {
             Err(RuntimeError::Config { section, source }) => {
@@ -985,4 +991,112 @@ fn a_poorly_fitting_candidate_is_widened_to_the_entry_that_fits() {
     .unwrap();
     let (kept, widened) = narrow.align_choice(&track, &[poor.clip]).unwrap();
     assert!(!widened && kept.clip == poor.clip);
+}
+
+#[test]
+fn a_decision_that_fits_nothing_is_put_off_and_taken_again_from_where_the_body_is() {
+    // Every alignment "fits nothing" (D above 0): each decision is put off, twice, and the
+    // third is taken.
+    let config = ReactorConfig {
+        defer: Some(DeferConfig {
+            above_error: 0.0,
+            max_deferrals: 2,
+        }),
+        ..ReactorConfig::default()
+    };
+    let library = reactor().library.clone();
+    let reactor = Reactor::new(library, Box::new(DefaultSelector::new(1).unwrap()), config)
+        .map(Arc::new)
+        .unwrap();
+    let decision_s = reactor.config.decision_s as f64;
+    let mut stage = Stage::new(reactor);
+    let a = stage.add_actor(&ActorSpec::default()).unwrap();
+    stage.throw_at(a, &Ball::default()).unwrap();
+    let mut timed = Vec::new();
+    let mut jump = 0.0f32;
+    let mut at_deferral = 0.0f32;
+    let mut last = *stage.actor(a).unwrap().bodies();
+    for _ in 0..(7.0 / FRAME) as usize {
+        stage.step(FRAME).unwrap();
+        let actor = stage.actor(a).unwrap();
+        let now = *actor.bodies();
+        let moved = last
+            .iter()
+            .zip(&now)
+            .map(|(p, q)| p.position.distance(q.position))
+            .fold(0.0f32, f32::max);
+        jump = jump.max(moved);
+        for e in stage.events().iter().filter(|e| e.actor == a) {
+            if let EventKind::Deferred { error } = e.kind {
+                assert!(error > 0.0);
+                assert_eq!(actor.state(), ActorState::Ragdoll);
+                at_deferral = at_deferral.max(moved);
+            }
+            timed.push((e.time, e.kind));
+        }
+        last = now;
+    }
+    let events: Vec<EventKind> = timed.iter().map(|(_, k)| *k).collect();
+    let times = |wanted: fn(&EventKind) -> bool| -> Vec<f64> {
+        timed
+            .iter()
+            .filter(|(_, k)| wanted(k))
+            .map(|(t, _)| *t)
+            .collect()
+    };
+    let contact = times(|k| matches!(k, EventKind::Contact { .. }));
+    let deferred = times(|k| matches!(k, EventKind::Deferred { .. }));
+    let decided = times(|k| matches!(k, EventKind::Decided { .. }));
+    assert_eq!(
+        (contact.len(), deferred.len(), decided.len()),
+        (1, 2, 1),
+        "{events:?}"
+    );
+    // Each decision comes the decision span after the last start: the contact, then each
+    // deferral (one physics step of slack).
+    let starts = [contact[0], deferred[0], deferred[1]];
+    let ends = [deferred[0], deferred[1], decided[0]];
+    for (s, e) in starts.iter().zip(&ends) {
+        assert!((e - s - decision_s).abs() < 0.01, "{s} -> {e}");
+    }
+    assert!(
+        position(&events, |e| matches!(e, EventKind::BackToBase)).is_some(),
+        "{events:?}"
+    );
+    assert_eq!(stage.actor(a).unwrap().state(), ActorState::Mocap);
+    assert_eq!(stage.stats().deferrals, 2);
+    // The output shows the simulation before and after a deferral: nothing jumps.
+    assert!(
+        at_deferral < 0.05,
+        "a body moved {at_deferral} m at a deferral"
+    );
+    assert!(
+        jump < MAX_FRAME_JUMP_M,
+        "a body jumped {jump} m in one frame"
+    );
+
+    // Without deferral the same hit decides once, at the decision instant.
+    let mut stage = Stage::new(Arc::new(
+        Reactor::new(
+            stage.reactor().library.clone(),
+            Box::new(DefaultSelector::new(1).unwrap()),
+            ReactorConfig {
+                defer: Some(DeferConfig {
+                    above_error: 0.0,
+                    max_deferrals: 0,
+                }),
+                ..ReactorConfig::default()
+            },
+        )
+        .unwrap(),
+    ));
+    let a = stage.add_actor(&ActorSpec::default()).unwrap();
+    stage.throw_at(a, &Ball::default()).unwrap();
+    let (events, _) = run(&mut stage, a, 1.0);
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, EventKind::Deferred { .. }))
+    );
+    assert!(position(&events, |e| matches!(e, EventKind::Decided { .. })).is_some());
 }

@@ -210,6 +210,10 @@ pub enum EventKind {
         /// The decision's cost (features + classify + look-ahead simulation + align), ms.
         spike_ms: f32,
     },
+    /// No clip fitted (the best alignment's window error D, `error`, is above
+    /// [`crate::runtime::DeferConfig::above_error`]): the actor stays a ragdoll and decides
+    /// again from its state now.
+    Deferred { error: f32 },
     /// The decision failed (its error is in the log of [`crate::runtime::Stage::last_error`]);
     /// the actor recovers from where it is.
     DecisionFailed,
@@ -264,6 +268,8 @@ pub struct Actor {
     /// What hit it, to copy into a look-ahead world made at the start of the next step (so a
     /// push's impulse is in the copied velocities).
     pub(crate) pending: Option<StrikerCopy>,
+    /// Decisions put off since the last hit ([`crate::runtime::ReactorConfig::defer`]).
+    pub(crate) deferrals: u32,
     /// Its feet's locks (applied to the output pose in every state).
     pub(crate) feet: FootLocker,
     /// How far the output was raised whole out of the floor at the last step, m.
@@ -392,11 +398,32 @@ impl Actor {
         self.shown = (self.state == ActorState::Blend || blending_in).then_some(self.pose);
         self.blend_ends = None;
         let held = pose_from_transforms(&self.transforms);
+        let rehit = self.reacting;
+        self.reacting = true;
+        self.deferrals = 0;
+        self.contact_impulse = 0.0;
+        self.restart(reactor, state, ground, now, held, striker);
+        events.push(Event {
+            actor: self.id,
+            time: now,
+            kind: EventKind::Contact { body, rehit },
+        });
+    }
+
+    /// A simulated actor starts over at `now`: the pass-1 servos hold `held`, a look-ahead of
+    /// `striker` starts at the next step, and the live track restarts.
+    fn restart(
+        &mut self,
+        reactor: &Reactor,
+        state: &mut WorldState,
+        ground: ColliderHandle,
+        now: f64,
+        held: Pose,
+        striker: StrikerCopy,
+    ) {
         reactor
             .pass1_controller()
             .drive(state, &self.ragdoll, &held, None);
-        let rehit = self.reacting;
-        self.reacting = true;
         self.mode = Mode::Dynamic {
             contact: now,
             held,
@@ -405,20 +432,40 @@ impl Actor {
         self.state = ActorState::Ragdoll;
         self.foresight = None;
         self.pending = Some(striker);
-        self.contact_impulse = 0.0;
         self.track.clear();
         self.track.push(TrackFrame::record_ragdoll(
             state,
             &self.ragdoll,
             ground,
-            c,
+            &reactor.library.character,
             0.0,
             0.0,
         ));
+    }
+
+    /// A decision whose best alignment fits too poorly ([`crate::runtime::DeferConfig`]): the
+    /// actor stays a ragdoll, its servos now holding the simulated pose, and decides again
+    /// from its state now (the output already shows the simulation, so nothing jumps).
+    pub(crate) fn defer(
+        &mut self,
+        reactor: &Reactor,
+        state: &mut WorldState,
+        ground: ColliderHandle,
+        now: f64,
+        decision: &Decision,
+        events: &mut Vec<Event>,
+    ) {
+        let held = pose_from_transforms(&self.ragdoll.transforms(state));
+        self.shown = None;
+        self.blend_ends = None;
+        self.deferrals += 1;
+        self.restart(reactor, state, ground, now, held, StrikerCopy::None);
         events.push(Event {
             actor: self.id,
             time: now,
-            kind: EventKind::Contact { body, rehit },
+            kind: EventKind::Deferred {
+                error: decision.error,
+            },
         });
     }
 

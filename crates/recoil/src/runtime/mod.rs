@@ -52,8 +52,8 @@ pub mod stage;
 
 pub use actor::{Actor, ActorId, ActorState, Event, EventKind, Playback};
 pub use reactor::{
-    Decision, DecisionTimings, DecisionTrack, DefaultSelector, Exit, MotionRef, Reactor,
-    ReactorConfig, WidenConfig,
+    Decision, DecisionTimings, DecisionTrack, DefaultSelector, DeferConfig, Exit, MotionRef,
+    Reactor, ReactorConfig, WidenConfig,
 };
 pub use stage::{ActorSpec, BallId, Stage, StageStats, StepReport, Throw};
 

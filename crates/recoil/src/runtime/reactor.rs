@@ -81,6 +81,9 @@ pub struct ReactorConfig {
     /// When the selector's candidates fit poorly, every other entry is screened and the best
     /// aligned too ([`WidenConfig`]; none: the selector's candidates only).
     pub widen: Option<WidenConfig>,
+    /// When even the widened choice fits too poorly, the actor stays a ragdoll and decides
+    /// again a little later ([`DeferConfig`]; none: the best alignment is always taken).
+    pub defer: Option<DeferConfig>,
     /// Also run the exhaustive search at each decision (for the regret; slow).
     pub with_exhaustive: bool,
     /// A clip that ends with the pelvis lower than this is lying down: a get-up follows, m.
@@ -180,7 +183,34 @@ pub const DEFAULT_WIDEN_ABOVE_ERROR: f32 = 14.0;
 /// Default [`WidenConfig::refined_entries`]: on seed 7 the two best screened entries hold
 /// every choice that aligning all of them fully makes.
 pub const DEFAULT_WIDEN_REFINED_ENTRIES: usize = 2;
-/// Valid [`WidenConfig::above_error`] (window error D).
+/// When a decision is put off ([`ReactorConfig::defer`]): where the best alignment (after any
+/// widening) still has a window error (D) above `above_error`, no clip fits the body's motion,
+/// and the lookahead would drive it toward a far pose. The actor stays a ragdoll on the pass-1
+/// servos (holding its pose of the moment) and decides again from its state then, as after a
+/// contact without a striker; at most `max_deferrals` times per hit, after which the best
+/// alignment is taken.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct DeferConfig {
+    /// Window error D above which a decision is put off. See [`DEFAULT_DEFER_ABOVE_ERROR`].
+    pub above_error: f32,
+    /// Most deferrals after one hit. See [`DEFAULT_MAX_DEFERRALS`].
+    pub max_deferrals: u32,
+}
+
+impl Default for DeferConfig {
+    fn default() -> Self {
+        DeferConfig {
+            above_error: DEFAULT_DEFER_ABOVE_ERROR,
+            max_deferrals: DEFAULT_MAX_DEFERRALS,
+        }
+    }
+}
+
+/// Default [`DeferConfig::above_error`].
+pub const DEFAULT_DEFER_ABOVE_ERROR: f32 = 20.0;
+/// Default [`DeferConfig::max_deferrals`].
+pub const DEFAULT_MAX_DEFERRALS: u32 = 2;
+/// Valid [`WidenConfig::above_error`] and [`DeferConfig::above_error`] (window error D).
 pub const WIDEN_ERROR_RANGE: RangeInclusive<f32> = 0.0..=1.0e6;
 /// Default [`ReactorConfig::join_lead_s`], s: none — joined at its onset, a clip moves at
 /// once. Measured with `recoil quality` side by side: a 0.1 s lead played as a late start,
@@ -326,6 +356,14 @@ impl ReactorConfig {
                 &(1.0..=*SETTING_COUNT_RANGE.end()),
             )?;
         }
+        if let Some(d) = self.defer {
+            check_range("defer.above_error", d.above_error, &WIDEN_ERROR_RANGE)?;
+            check_count(
+                "defer.max_deferrals",
+                d.max_deferrals as usize,
+                &SETTING_COUNT_RANGE,
+            )?;
+        }
         check_range(
             "lying_pelvis_height",
             self.lying_pelvis_height,
@@ -387,6 +425,7 @@ impl Default for ReactorConfig {
             free_hit_s: DEFAULT_FREE_HIT_S,
             rehit_blend_s: DEFAULT_REHIT_BLEND_S,
             widen: Some(WidenConfig::default()),
+            defer: Some(DeferConfig::default()),
             with_exhaustive: false,
             lying_pelvis_height: DEFAULT_LYING_PELVIS_HEIGHT,
             getup_join_s: DEFAULT_GETUP_JOIN_S,

@@ -101,6 +101,8 @@ pub struct StageStats {
     pub rehits: u64,
     pub decisions: u64,
     pub decision_failures: u64,
+    /// Decisions put off because no clip fitted ([`crate::runtime::ReactorConfig::defer`]).
+    pub deferrals: u64,
     pub got_up: u64,
     pub returned_to_base: u64,
     pub balls_thrown: u64,
@@ -382,6 +384,7 @@ impl Stage {
             reacting: false,
             foresight: None,
             pending: None,
+            deferrals: 0,
             feet: Default::default(),
             floor_raise: 0.0,
             blend_ends: None,
@@ -530,6 +533,7 @@ impl Stage {
                 }
                 EventKind::Decided { .. } => self.stats.decisions += 1,
                 EventKind::DecisionFailed => self.stats.decision_failures += 1,
+                EventKind::Deferred { .. } => self.stats.deferrals += 1,
                 EventKind::GotUp => self.stats.got_up += 1,
                 EventKind::BackToBase => self.stats.returned_to_base += 1,
                 _ => {}
@@ -658,7 +662,21 @@ impl Stage {
                     if r.config.keep_decision_tracks {
                         a.decision_track = Some(Box::new(track));
                     }
-                    a.apply_decision(&r, decision, now, &mut self.events)
+                    let defer = r.config.defer.is_some_and(|d| {
+                        decision.error > d.above_error && a.deferrals < d.max_deferrals
+                    });
+                    if defer {
+                        a.defer(
+                            &r,
+                            &mut self.state,
+                            self.ground,
+                            now,
+                            &decision,
+                            &mut self.events,
+                        );
+                    } else {
+                        a.apply_decision(&r, decision, now, &mut self.events)
+                    }
                 }
                 Err(e) => {
                     self.actors[i].abandon(&r, &mut self.state, now, &mut self.events);

@@ -280,12 +280,16 @@ impl Responder {
     }
 
     /// The offline labeller's responder: default settings, every entry aligned at each
-    /// decision (the labels come from the exhaustive search after it).
+    /// decision (the labels come from the exhaustive search after it), and no decision put
+    /// off (a label describes the body 0.2 s after its contact, however poorly it fits).
     pub fn labeller(library: Library) -> Result<Responder, ResponseError> {
         Responder::new(
             library,
             Box::new(crate::response::AllEntries),
-            ReactorConfig::default(),
+            ReactorConfig {
+                defer: None,
+                ..ReactorConfig::default()
+            },
         )
     }
 
