@@ -377,3 +377,80 @@ fn a_character_playing_motion_does_not_press_a_ball_into_the_floor() {
     );
     assert!(limited < 2.0 * limit, "pressed {limited} m under the floor");
 }
+
+/// The walk's speed in the sign test below: slow enough that the ball is barely kicked.
+const SLOW_MOTION: f32 = 0.05;
+
+/// A quaternion and its negation are the same rotation; a character playing motion whose body
+/// rotations come out in either sign from one step to the next must not spin in the solver
+/// (here the walk in slow motion, [`SLOW_MOTION`]). Read as a whole extra turn per step, a
+/// still lying trunk's surface moved at 25 m/s and shot the balls resting against it out at
+/// 16–65 m/s (crowd seed 11).
+#[test]
+fn a_slow_character_playing_motion_does_not_fling_a_ball_whatever_the_sign_of_its_rotations() {
+    use recoil::motion::forward_kinematics;
+    use recoil::physics::impact::spawn_ball;
+    use recoil::physics::ragdoll::{
+        Owner, RagdollHooks, empty_state, insert_ground, insert_ragdoll, step_state,
+    };
+    let lib = library();
+    let c = &lib.character;
+    let walk = &lib.base_motions[0].clip;
+    let config = PhysicsConfig::default();
+    let mut state = empty_state();
+    insert_ground(&mut state, &config);
+    let pose = walk.sample(0.0);
+    let ragdoll = insert_ragdoll(&mut state, c, &pose, &config, 0);
+    let radius = 0.11;
+    let ankle = forward_kinematics(c, &pose)[Body::FootL.index()].position;
+    // A 5 kg ball rolls at 0.8 m/s into the left foot from 25 cm ahead of the ankle.
+    let ball = spawn_ball(
+        &mut state,
+        5.0,
+        radius,
+        glam::Vec3::new(ankle.x, radius, ankle.z + 0.25),
+        glam::Vec3::new(0.0, 0.0, -0.8),
+        Owner::Striker(0),
+    );
+    let hooks = RagdollHooks {
+        max_ball_press: recoil::runtime::ReactorConfig::default().max_ball_press,
+    };
+    let params = config.integration_parameters();
+    let mut pipeline = rapier3d::prelude::PhysicsPipeline::new();
+    let (mut fastest_ball, mut fastest_turn) = (0.0f32, 0.0f32);
+    let mut touched = false;
+    for step in 0..120 {
+        let t = (step + 1) as f32 * params.dt * SLOW_MOTION;
+        let mut targets = forward_kinematics(c, &walk.sample(t));
+        if step % 2 == 1 {
+            for t in &mut targets {
+                t.rotation = -t.rotation;
+            }
+        }
+        ragdoll.set_kinematic_targets(&mut state, &targets);
+        step_state(&mut pipeline, &params, &hooks, config.gravity, &mut state);
+        fastest_ball = fastest_ball.max(state.bodies[ball.body].linvel().length());
+        for h in &ragdoll.bodies {
+            fastest_turn = fastest_turn.max(state.bodies[*h].angvel().length());
+        }
+        touched |= state
+            .narrow_phase
+            .contact_pairs_with(ball.collider)
+            .filter(|p| p.has_any_active_contact())
+            .any(|p| {
+                [p.collider1, p.collider2].iter().any(|h| {
+                    matches!(
+                        Owner::from_user_data(state.colliders[*h].user_data),
+                        Owner::Ragdoll { .. }
+                    )
+                })
+            });
+    }
+    println!("fastest ball {fastest_ball} m/s, fastest body turn {fastest_turn} rad/s");
+    assert!(touched, "the ball never reached the foot");
+    assert!(
+        fastest_turn < 1.0,
+        "a slowly moving body turned at {fastest_turn} rad/s"
+    );
+    assert!(fastest_ball < 1.5, "the ball left at {fastest_ball} m/s");
+}

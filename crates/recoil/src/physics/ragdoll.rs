@@ -680,13 +680,25 @@ impl Ragdoll {
     }
 
     /// Moves the kinematic bodies so that they reach `transforms` at the end of the next step.
+    /// Each target rotation is taken in the sign nearer the body's rotation now: a quaternion
+    /// and its negation are the same rotation, but rapier reads the step's turn from their
+    /// quotient, and the far sign is a whole extra turn — a still body whose surface moves at
+    /// 25 m/s in the solver (2π per step over 4 substeps: 94 rad/s). Crowd seed 11: the trunks
+    /// of lying characters playing the end of a fall shot the balls resting against them out
+    /// at 16–65 m/s, and one 12.6 kg ball at 65 m/s turned a walker head over heels.
     pub fn set_kinematic_targets(
         &self,
         state: &mut WorldState,
         transforms: &[BodyTransform; BODY_COUNT],
     ) {
         for (h, t) in self.bodies.iter().zip(transforms) {
-            state.bodies[*h].set_next_kinematic_position(pose3(t.position, t.rotation));
+            let body = &mut state.bodies[*h];
+            let rotation = if body.rotation().dot(t.rotation) < 0.0 {
+                -t.rotation
+            } else {
+                t.rotation
+            };
+            body.set_next_kinematic_position(pose3(t.position, rotation));
         }
     }
 
