@@ -206,9 +206,17 @@ impl Default for DeferConfig {
     }
 }
 
-/// Default [`DeferConfig::above_error`].
+/// Default [`DeferConfig::above_error`]: above every ordinary fit. Of 1 450 crowd decisions
+/// (100 actors, 10 s, seeds 7, 9, 11) after widening, 36 had D 14–20 and one D 35: a walker
+/// flung head over heels by a ball at 65 m/s, whose lookahead toward a dive roll whipped the
+/// legs to 20–30 m/s (seed 11's explosion). Deferred twice (D 35, 33.5) it took a fall at D 42
+/// with nothing flung. That ball came from a solver fault since fixed
+/// ([`crate::physics::ragdoll::Ragdoll::set_kinematic_targets`]); after the fix no decision
+/// of 12 seeds (7, 9, 2, 11, 6, 3, 10, 1, 12–15) is deferred: this is a guard for hits no clip
+/// answers.
 pub const DEFAULT_DEFER_ABOVE_ERROR: f32 = 20.0;
-/// Default [`DeferConfig::max_deferrals`].
+/// Default [`DeferConfig::max_deferrals`]: a body still tumbling 0.6 s after its hit takes the
+/// best fit there is rather than stay limp.
 pub const DEFAULT_MAX_DEFERRALS: u32 = 2;
 /// Valid [`WidenConfig::above_error`] and [`DeferConfig::above_error`] (window error D).
 pub const WIDEN_ERROR_RANGE: RangeInclusive<f32> = 0.0..=1.0e6;
