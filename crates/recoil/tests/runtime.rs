@@ -738,10 +738,19 @@ fn settings_outside_their_ranges_are_typed_errors_naming_the_setting() {
     cases.push((c, "reactor", "defer.max_deferrals"));
     for (config, want_section, want_field) in cases {
         match build(config) {
-            Err(RuntimeError::Config { section, source }) => {
-                assert_eq!((section, field(&source)), (want_section, want_field));
-                let text = RuntimeError::Config { section, source }.to_string();
+            Err(RuntimeError::Config { section, setting }) => {
+                assert_eq!((section, field(&setting)), (want_section, want_field));
+                let error = RuntimeError::Config { section, setting };
+                let text = error.to_string();
                 assert!(text.contains(want_field), "{text}");
+                // An error-chain printer (the CLI's one line) adds nothing said already.
+                let mut chain = text.clone();
+                let mut source = std::error::Error::source(&error);
+                while let Some(e) = source {
+                    chain += &format!(": {e}");
+                    source = e.source();
+                }
+                assert_eq!(chain, text);
             }
             other => panic!("{want_section}.{want_field}: {other:?}"),
         }

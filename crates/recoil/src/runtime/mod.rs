@@ -70,11 +70,12 @@ pub enum RuntimeError {
     Input(#[from] ScenarioError),
     /// A [`ReactorConfig`] setting outside its range; `section` names the part of the config
     /// (`physics`, `foresight_physics`, `pass1_gains`, `lookahead_gains`, `search`,
-    /// `foot_lock`, `features` or `reactor` for its own fields).
-    #[error("reactor setting in {section}: {source}")]
+    /// `foot_lock`, `features` or `reactor` for its own fields). The setting's error is part of
+    /// the message (not a separate source, which a chain printer would repeat).
+    #[error("reactor setting in {section}: {setting}")]
     Config {
         section: &'static str,
-        source: ScenarioError,
+        setting: ScenarioError,
     },
     #[error("no actor with id {0} on this stage")]
     UnknownActor(u32),

@@ -296,7 +296,7 @@ impl ReactorConfig {
     /// of [`crate::physics::impact`]; every feature slice between contact and the decision;
     /// at least one physics step per `step` call. [`Reactor::new`] calls it.
     pub fn validate(&self) -> Result<(), RuntimeError> {
-        let section = |section| move |source| RuntimeError::Config { section, source };
+        let section = |section| move |setting| RuntimeError::Config { section, setting };
         self.physics.validate().map_err(section("physics"))?;
         self.foresight_physics
             .validate()
