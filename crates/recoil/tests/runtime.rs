@@ -1109,3 +1109,31 @@ fn a_decision_that_fits_nothing_is_put_off_and_taken_again_from_where_the_body_i
     );
     assert!(position(&events, |e| matches!(e, EventKind::Decided { .. })).is_some());
 }
+
+#[test]
+fn a_failed_decision_on_a_lying_body_gets_up_the_way_it_lies() {
+    use recoil::runtime::MotionRef;
+    let reactor = reactor();
+    let library = &reactor.library;
+    // Each get-up starts lying its own way.
+    for (g, getup) in library.getup_motions.iter().enumerate() {
+        assert_eq!(reactor.getup_for(&getup.clip.sample_frame(0.0)), Some(g));
+    }
+    // Every fall's end gets the get-up its exit (the window-error alignment) joins.
+    let mut falls = 0;
+    for (k, entry) in library.entries.iter().enumerate() {
+        let MotionRef::GetUp(g) = reactor.exit(MotionRef::Entry(k), 0).to else {
+            continue;
+        };
+        falls += 1;
+        let last = entry.clip.poses().last().unwrap();
+        assert_eq!(
+            reactor.getup_for(last),
+            Some(g),
+            "{} (mirrored {})",
+            entry.name,
+            entry.mirrored
+        );
+    }
+    assert!(falls >= 4, "{falls} falls");
+}

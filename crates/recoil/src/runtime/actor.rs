@@ -849,11 +849,11 @@ impl Actor {
         now: f64,
         events: &mut Vec<Event>,
     ) {
-        let lying = reactor.is_lying(&self.pose);
-        let to = match (lying, reactor.library.getup_motions.is_empty()) {
-            (true, false) => MotionRef::GetUp(0),
-            _ => MotionRef::Base(self.base),
-        };
+        let getup = reactor
+            .is_lying(&self.pose)
+            .then(|| reactor.getup_for(&self.pose))
+            .flatten();
+        let to = getup.map_or(MotionRef::Base(self.base), MotionRef::GetUp);
         let raw = reactor.clip(to).sample_frame(0.0);
         self.ragdoll.make_kinematic(state, &self.transforms);
         self.blend_ends = None;
