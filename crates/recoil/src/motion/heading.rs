@@ -69,9 +69,15 @@ pub fn ground_yaw(root_rotation: Quat) -> f32 {
     let f = root_rotation * Vec3::Z;
     let u = root_rotation * Vec3::Y;
     let level = f.x.hypot(f.z);
-    let toward_head = if f.y > 0.0 { -1.0 } else { 1.0 };
+    let toward_head = if faces_down(root_rotation) { 1.0 } else { -1.0 };
     let v = Vec3::new(f.x, 0.0, f.z) + (1.0 - level) * toward_head * Vec3::new(u.x, 0.0, u.z);
     v.x.atan2(v.z)
+}
+
+/// True when the pelvis' forward axis (`root_rotation` · +Z) points at or below the horizon:
+/// a body lying this way lies face down.
+pub fn faces_down(root_rotation: Quat) -> bool {
+    (root_rotation * Vec3::Z).y <= 0.0
 }
 
 /// Yaw (radians, about +Y, 0 = toward +Z) of the pelvis' up axis projected on the ground: the

@@ -443,7 +443,8 @@ impl Actor {
         ));
     }
 
-    /// A decision whose best alignment fits too poorly ([`crate::runtime::DeferConfig`]): the
+    /// A decision whose best alignment fits too poorly (window error `error`, above
+    /// [`crate::runtime::DeferConfig::above_error`]): the
     /// actor stays a ragdoll, its servos now holding the simulated pose, and decides again
     /// from its state now (the output already shows the simulation, so nothing jumps).
     pub(crate) fn defer(
@@ -452,7 +453,7 @@ impl Actor {
         state: &mut WorldState,
         ground: ColliderHandle,
         now: f64,
-        decision: &Decision,
+        error: f32,
         events: &mut Vec<Event>,
     ) {
         let held = pose_from_transforms(&self.ragdoll.transforms(state));
@@ -463,9 +464,7 @@ impl Actor {
         events.push(Event {
             actor: self.id,
             time: now,
-            kind: EventKind::Deferred {
-                error: decision.error,
-            },
+            kind: EventKind::Deferred { error },
         });
     }
 

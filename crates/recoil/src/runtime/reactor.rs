@@ -3,10 +3,10 @@
 //! of every clip (where each reaction, get-up and punch hands over to a base motion), and the
 //! decision itself (features, classification, the look-ahead simulation, the alignment).
 
-use crate::character::Body;
 use crate::library::{BaseKind, Library};
 use crate::motion::footlock::FootLockConfig;
-use crate::motion::{Clip, Pose, forward_kinematics};
+use crate::motion::heading::faces_down;
+use crate::motion::{Clip, Pose};
 use crate::physics::controller::{Controller, ControllerConfig};
 use crate::physics::impact::{
     SETTING_ANGLE_RANGE, SETTING_COUNT_RANGE, SETTING_LENGTH_RANGE, SETTING_SECONDS_RANGE,
@@ -23,7 +23,6 @@ use crate::response::features::FeatureLayout;
 use crate::response::select::Selector;
 use crate::runtime::RuntimeError;
 use crate::runtime::foresight::Foresight;
-use glam::Vec3;
 use serde::Serialize;
 use std::ops::RangeInclusive;
 use std::time::Instant;
@@ -979,19 +978,14 @@ impl Reactor {
     }
 
     /// The get-up for a body lying in `pose`, where no clip's exit says which (a failed
-    /// decision): the one whose first frame lies the same way — chest facing the floor (face
-    /// down) or not (face up). None when the library has no get-up.
+    /// decision): the one whose first frame lies the same way, face down or face up
+    /// ([`faces_down`]). None when the library has no get-up.
     pub fn getup_for(&self, pose: &Pose) -> Option<usize> {
-        let c = &self.library.character;
-        let face_down = |p: &Pose| {
-            let chest = forward_kinematics(c, p)[Body::Chest.index()].rotation;
-            (chest * Vec3::Z).y < 0.0
-        };
-        let down = face_down(pose);
+        let down = faces_down(pose.rotations[0]);
         let getups = &self.library.getup_motions;
         getups
             .iter()
-            .position(|g| face_down(&g.clip.sample_frame(0.0)) == down)
+            .position(|g| faces_down(g.clip.sample_frame(0.0).rotations[0]) == down)
             .or((!getups.is_empty()).then_some(0))
     }
 }

@@ -671,7 +671,7 @@ impl Stage {
                             &mut self.state,
                             self.ground,
                             now,
-                            &decision,
+                            decision.error,
                             &mut self.events,
                         );
                     } else {
