@@ -602,6 +602,26 @@ fn a_ball_that_misses_leaves_the_base_motion_bit_identical() {
 }
 
 #[test]
+fn the_stage_times_its_live_physics_and_its_look_aheads_apart() {
+    let mut stage = Stage::new(reactor());
+    let a = stage.add_actor(&ActorSpec::default()).unwrap();
+    for _ in 0..10 {
+        stage.step(FRAME).unwrap();
+    }
+    let walking = *stage.timings();
+    assert!(walking.live_physics_s > 0.0);
+    assert_eq!(walking.foresight_s, 0.0, "no hit, no look-ahead world");
+    stage.throw_at(a, &Ball::default()).unwrap();
+    while stage.stats().decisions == 0 {
+        stage.step(FRAME).unwrap();
+        assert!(stage.time() < 3.0, "the ball never hit");
+    }
+    let hit = *stage.timings();
+    assert!(hit.foresight_s > 0.0, "the hit's look-ahead world is timed");
+    assert!(hit.live_physics_s > walking.live_physics_s);
+}
+
+#[test]
 fn a_punch_lands_whenever_it_is_thrown_even_across_the_idle_loop_point() {
     // The opponent is placed from where the target will be: its playback run on through the
     // base motion's loop point (an idle loop is 1.5 s: a punch thrown after 0.5 s meets the

@@ -55,7 +55,7 @@ pub use reactor::{
     Decision, DecisionTimings, DecisionTrack, DefaultSelector, DeferConfig, Exit, MotionRef,
     Reactor, ReactorConfig, WidenConfig,
 };
-pub use stage::{ActorSpec, BallId, Stage, StageStats, StepReport, Throw};
+pub use stage::{ActorSpec, BallId, Stage, StageStats, StageTimings, StepReport, Throw};
 
 use crate::library::BaseKind;
 use crate::physics::impact::ScenarioError;

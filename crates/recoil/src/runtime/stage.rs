@@ -26,6 +26,7 @@ use rapier3d::prelude::{ColliderHandle, IntegrationParameters, PhysicsPipeline};
 use serde::Serialize;
 use std::ops::RangeInclusive;
 use std::sync::Arc;
+use std::time::Instant;
 
 /// Where a new actor stands and what it plays.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -111,6 +112,18 @@ pub struct StageStats {
     pub dropped_s: f64,
 }
 
+/// Wall-clock time a stage's steps spent on physics since it was made, s. Timings, not
+/// results: they vary from run to run and with `--threads`, and nothing the stage computes
+/// depends on them (kept apart from the deterministic [`StageStats`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageTimings {
+    /// The live world's physics steps (rapier's `step` on the stage's world), s.
+    pub live_physics_s: f64,
+    /// The look-ahead worlds' steps, summed over the threads that ran them, s. They run beside
+    /// the live step, so on two cores the two add up to more than the wall time.
+    pub foresight_s: f64,
+}
+
 /// Largest |coordinate| of anything placed on a stage, m.
 pub const MAX_COORDINATE: f32 = 10_000.0;
 /// Valid `dt` of one `step` call, s.
@@ -150,6 +163,7 @@ pub struct Stage {
     due: Vec<usize>,
     hits: Vec<(usize, Body, u64)>,
     stats: StageStats,
+    timings: StageTimings,
     last_error: Option<RuntimeError>,
 }
 
@@ -194,6 +208,7 @@ impl Stage {
             due: Vec::with_capacity(SCRATCH_CAPACITY),
             hits: Vec::with_capacity(SCRATCH_CAPACITY),
             stats: StageStats::default(),
+            timings: StageTimings::default(),
             last_error: None,
         }
     }
@@ -233,6 +248,11 @@ impl Stage {
     /// ([`Stage::push`] hits at once, between steps).
     pub fn events(&self) -> &[Event] {
         &self.events
+    }
+
+    /// Wall-clock physics time since the stage was made ([`StageTimings`]).
+    pub fn timings(&self) -> &StageTimings {
+        &self.timings
     }
 
     /// Counts since the stage was made.
@@ -597,14 +617,18 @@ impl Stage {
             .iter()
             .filter(|a| a.foresight.as_ref().is_some_and(|f| !f.is_done()))
             .count();
-        if running == 0 {
+        let mut live = || {
+            let t = Instant::now();
             step_state(pipeline, params, &hooks, gravity, state);
+            t.elapsed().as_secs_f64()
+        };
+        let (live_s, foresight_s) = if running == 0 {
+            (live(), 0.0)
         } else {
-            rayon::join(
-                || step_state(pipeline, params, &hooks, gravity, state),
-                || advance_foresights(&r, &mut self.actors, running),
-            );
-        }
+            rayon::join(live, || advance_foresights(&r, &mut self.actors, running))
+        };
+        self.timings.live_physics_s += live_s;
+        self.timings.foresight_s += foresight_s;
         let end = now + dt as f64;
         self.time = end;
         self.stats.steps += 1;
@@ -899,6 +923,7 @@ impl Stage {
             due: Vec::with_capacity(SCRATCH_CAPACITY),
             hits: Vec::with_capacity(SCRATCH_CAPACITY),
             stats: self.stats,
+            timings: self.timings,
             last_error: self.last_error.clone(),
         }
     }
@@ -923,6 +948,7 @@ impl Stage {
         self.events.clone_from(&snapshot.events);
         self.reported = snapshot.reported;
         self.stats = snapshot.stats;
+        self.timings = snapshot.timings;
         self.last_error.clone_from(&snapshot.last_error);
     }
 
@@ -969,17 +995,21 @@ fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
 /// are independent of one another and of the live world, so they run in parallel (rayon) —
 /// with the live world's step and with each other — with the same results on any number of
 /// threads.
-fn advance_foresights(r: &Reactor, actors: &mut [Actor], running: usize) {
+/// Advances every running look-ahead; returns the time they took, summed over threads, s.
+fn advance_foresights(r: &Reactor, actors: &mut [Actor], running: usize) -> f64 {
     use rayon::prelude::*;
     let steps = r.config.foresight_steps_per_step;
-    let advance = |a: &mut Actor| {
-        if let Some(f) = &mut a.foresight {
+    let advance = |a: &mut Actor| match &mut a.foresight {
+        Some(f) if !f.is_done() => {
+            let t = Instant::now();
             f.advance(r, steps);
+            t.elapsed().as_secs_f64()
         }
+        _ => 0.0,
     };
     if running > 1 {
-        actors.par_iter_mut().for_each(advance);
+        actors.par_iter_mut().map(advance).sum()
     } else {
-        actors.iter_mut().for_each(advance);
+        actors.iter_mut().map(advance).sum()
     }
 }

@@ -103,8 +103,16 @@ pub struct CrowdReport {
     /// One decision (features + classify + look-ahead simulation + align), ms.
     pub hit_ms_p50: f64,
     pub hit_ms_p99: f64,
-    /// Stepping cost without the decisions, per actor per simulated second, ms.
+    /// Stepping cost without the decisions, per actor per simulated second, ms: wall time,
+    /// so everything a frame does (the live world's physics, the look-ahead worlds beside it
+    /// on the other cores, the actors' own work) over actors × seconds.
     pub physics_ms_per_actor_s: f64,
+    /// Of that, the live world's physics steps alone (rapier's `step`), per actor per
+    /// simulated second, ms.
+    pub live_physics_ms_per_actor_s: f64,
+    /// The look-ahead worlds' steps, summed over threads (they run beside the live step), per
+    /// actor per simulated second, ms.
+    pub foresight_ms_per_actor_s: f64,
     /// Share of actor-frames spent reacting (not on the base motion).
     pub reacting_share: f64,
     /// Actor-frames whose output was raised whole by more than [`FLOAT_RAISE_M`]: a body held
@@ -264,6 +272,8 @@ pub fn crowd(
         hit_ms_p50: quantile(&hit_ms, 0.5),
         hit_ms_p99: quantile(&hit_ms, 0.99),
         physics_ms_per_actor_s: (wall * 1000.0 - decisions_ms).max(0.0) / actor_s,
+        live_physics_ms_per_actor_s: stage.timings().live_physics_s * 1000.0 / actor_s,
+        foresight_ms_per_actor_s: stage.timings().foresight_s * 1000.0 / actor_s,
         float_frames: floats,
         turn_p99_deg: quantile(&turns, 0.99),
         pop_frames: pops,
