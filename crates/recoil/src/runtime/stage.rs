@@ -994,8 +994,7 @@ fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
 /// Every running look-ahead simulation (`running` of them) takes its few private steps. They
 /// are independent of one another and of the live world, so they run in parallel (rayon) —
 /// with the live world's step and with each other — with the same results on any number of
-/// threads.
-/// Advances every running look-ahead; returns the time they took, summed over threads, s.
+/// threads. Returns the wall time they took, summed over threads, s.
 fn advance_foresights(r: &Reactor, actors: &mut [Actor], running: usize) -> f64 {
     use rayon::prelude::*;
     let steps = r.config.foresight_steps_per_step;
