@@ -54,7 +54,7 @@ pub fn cmd_crowd(
     value["threads"] = threads.into();
     crate::report(json, value, || {
         format!(
-            "{} actors, {} s at {} Hz on {threads} thread(s): real-time factor {:.2}\n  frame {:.2} ms p50, {:.2} ms p99 (60 Hz frame: 16.7 ms)\n  per-hit spike {:.2} ms p50, {:.2} ms p99 ({:.2} of a frame)\n  physics {:.2} ms per actor per simulated second (wall; the live world's steps {:.2}, the look-aheads beside them {:.2}); reacting {:.0} % of the time\n  hits {}, repeat hits {}, decisions {} ({} failed), got up {}, back to base {}, NaN {}, explosions {}, dropped {:.2} s\n  floating (raised over {:.0} cm): {} actor-frames ({:.2} %)\n  largest turn in a clip frame, reacting, from {:.1} s after a contact: p99 {:.1}°, over {:.0}° in {} actor-frames\n  pose hash {}",
+            "{} actors, {} s at {} Hz on {threads} thread(s): real-time factor {:.2}\n  frame {:.2} ms p50, {:.2} ms p99 (60 Hz frame: 16.7 ms)\n  per-hit spike {:.2} ms p50, {:.2} ms p99 ({:.2} of a frame)\n  physics {:.2} ms per actor per simulated second (wall; the live world's steps {:.2}, the look-aheads beside them {:.2}); reacting {:.0} % of the time\n  hits {}, repeat hits {}, decisions {} ({} failed), got up {}, back to base {}, NaN {}, explosions {}, dropped {:.2} s\n  floating (raised over {:.0} cm): {} actor-frames ({:.2} %)\n  largest turn in a clip frame, reacting, from {:.1} s after a contact: p99 {:.1}°, over {:.0}° in {} actor-frames\n  standing on the head in the lookahead or blend: {} actor-frames\n  pose hash {}",
             report.actors,
             report.seconds,
             config.frame_hz,
@@ -85,6 +85,7 @@ pub fn cmd_crowd(
             report.turn_p99_deg,
             recoil::training::crowd::POP_DEG,
             report.pop_frames,
+            report.inverted_frames,
             report.pose_hash
         )
     })

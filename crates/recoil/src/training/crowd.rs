@@ -57,6 +57,17 @@ pub const FLOAT_RAISE_M: f32 = 0.2;
 /// pops ([`CrowdReport::pop_frames`]), degrees: the library clips' own bound
 /// ([`targets::CLIP_TURN_DEG`]).
 pub const POP_DEG: f32 = targets::CLIP_TURN_DEG;
+/// A body stands on its head when its head is at least this far under its pelvis, m...
+pub const INVERTED_HEAD_DROP_M: f32 = 0.3;
+/// ...and its pelvis at least this high, m (a body lying with its head downhill is not).
+pub const INVERTED_PELVIS_M: f32 = 0.6;
+
+/// True when `bodies` stand on their head (see [`INVERTED_HEAD_DROP_M`]).
+pub fn is_inverted(bodies: &[BodyTransform; crate::BODY_COUNT]) -> bool {
+    let pelvis = bodies[Body::Pelvis.index()].position.y;
+    let head = bodies[Body::Head.index()].position.y;
+    pelvis >= INVERTED_PELVIS_M && head + INVERTED_HEAD_DROP_M <= pelvis
+}
 /// Push impulses drawn, N·s (a punch or a shove: the trunk bodies weigh 5–12 kg).
 pub const PUSH_IMPULSE_NS: std::ops::Range<f32> = 15.0..45.0;
 /// The bodies pushes land on.
@@ -126,6 +137,10 @@ pub struct CrowdReport {
     pub turn_p99_deg: f64,
     /// Those actor-frames whose turn exceeds [`POP_DEG`].
     pub pop_frames: u64,
+    /// Actor-frames in the lookahead or the blend that stand on their head ([`is_inverted`]):
+    /// a body steered toward its clip over its head (see the README's runtime section; a
+    /// blend into the dive roll's own inverted frames would count too).
+    pub inverted_frames: u64,
     /// FNV-1a over every actor's pose bits every frame.
     pub pose_hash: String,
 }
@@ -178,6 +193,7 @@ pub fn crowd(
     let mut exploded = vec![false; config.actors];
     let mut reacting = 0u64;
     let mut floats = 0u64;
+    let mut inverted = 0u64;
     // The last `lag` frames of each actor's bodies (one clip frame back) and its latest contact.
     let fps = stage.reactor().fps();
     let lag = ((config.frame_hz / fps).round() as usize).max(1);
@@ -240,6 +256,11 @@ pub fn crowd(
             let is_reacting = a.state() != crate::runtime::ActorState::Mocap;
             reacting += u64::from(is_reacting);
             floats += u64::from(a.floor_raise() > FLOAT_RAISE_M);
+            let steered = matches!(
+                a.state(),
+                crate::runtime::ActorState::Lookahead | crate::runtime::ActorState::Blend
+            );
+            inverted += u64::from(steered && is_inverted(a.bodies()));
             let past = &mut history[k];
             if past.len() == lag {
                 let settled = stage.time() - last_contact[k] >= POP_FROM_S as f64;
@@ -277,7 +298,38 @@ pub fn crowd(
         float_frames: floats,
         turn_p99_deg: quantile(&turns, 0.99),
         pop_frames: pops,
+        inverted_frames: inverted,
         reacting_share: reacting as f64 / (frames as f64 * config.actors as f64).max(1.0),
         pose_hash: format!("{:016x}", hash.finish()),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::motion::forward_kinematics;
+    use glam::Quat;
+    use std::f32::consts::{FRAC_PI_2, PI};
+
+    #[test]
+    fn a_body_on_its_head_is_inverted_and_one_standing_or_lying_is_not() {
+        let lib = crate::Library::embedded().expect("library");
+        let stand = lib.base(BaseKind::Idle).expect("idle").clip.sample(0.0);
+        let inverted = |turn: Quat, pelvis_y: f32| {
+            let mut p = stand;
+            p.rotations[0] = turn * p.rotations[0];
+            p.root_position.y = pelvis_y;
+            is_inverted(&forward_kinematics(&lib.character, &p))
+        };
+        assert!(!inverted(Quat::IDENTITY, stand.root_position.y), "standing");
+        assert!(
+            inverted(Quat::from_rotation_x(PI), 1.0),
+            "upside down, pelvis 1 m up"
+        );
+        assert!(!inverted(Quat::from_rotation_x(FRAC_PI_2), 0.15), "lying");
+        assert!(
+            !inverted(Quat::from_rotation_x(PI), 0.4),
+            "upside down with the pelvis low (a roll on the floor) is no headstand"
+        );
+    }
 }
