@@ -162,6 +162,9 @@ pub struct Stage {
     reported: usize,
     due: Vec<usize>,
     hits: Vec<(usize, Body, u64)>,
+    /// The actors' look-aheads, taken out of them (in actor order) while they step beside the
+    /// live world: scratch, empty between steps.
+    running: Vec<Option<Box<Foresight>>>,
     stats: StageStats,
     timings: StageTimings,
     last_error: Option<RuntimeError>,
@@ -207,6 +210,7 @@ impl Stage {
             reported: 0,
             due: Vec::with_capacity(SCRATCH_CAPACITY),
             hits: Vec::with_capacity(SCRATCH_CAPACITY),
+            running: Vec::new(),
             stats: StageStats::default(),
             timings: StageTimings::default(),
             last_error: None,
@@ -411,6 +415,7 @@ impl Stage {
             shown: None,
             contact_impulse: 0.0,
         });
+        self.running.reserve(self.actors.len());
         id
     }
 
@@ -605,39 +610,56 @@ impl Stage {
         self.apply_hits(now, cooldown);
         for a in &mut self.actors {
             a.start_foresight(&r, &self.state);
-            a.before_step(&r, &mut self.state, now, dt, &mut self.events);
         }
+        // The look-aheads step on one thread while the other moves the actors, steps the live
+        // world and reads it back: they touch nothing of the live world or of each other, so
+        // the bits are the same on any number of threads.
+        self.running.clear();
+        self.running
+            .extend(self.actors.iter_mut().map(|a| a.foresight.take()));
+        let running = self
+            .running
+            .iter()
+            .filter(|f| f.as_ref().is_some_and(|f| !f.is_done()))
+            .count();
         let (pipeline, params, state) = (&mut self.pipeline, &self.params, &mut self.state);
-        let gravity = r.config.physics.gravity;
+        let (actors, events, due, ground) = (
+            &mut self.actors,
+            &mut self.events,
+            &mut self.due,
+            self.ground,
+        );
         let hooks = RagdollHooks {
             max_ball_press: r.config.max_ball_press,
         };
-        let running = self
-            .actors
-            .iter()
-            .filter(|a| a.foresight.as_ref().is_some_and(|f| !f.is_done()))
-            .count();
+        let end = now + dt as f64;
         let mut live = || {
+            for a in actors.iter_mut() {
+                a.before_step(&r, state, now, dt, events);
+            }
             let t = Instant::now();
-            step_state(pipeline, params, &hooks, gravity, state);
-            t.elapsed().as_secs_f64()
+            step_state(pipeline, params, &hooks, r.config.physics.gravity, state);
+            let live_s = t.elapsed().as_secs_f64();
+            due.clear();
+            for (i, a) in actors.iter_mut().enumerate() {
+                if a.after_step(&r, state, ground, end, dt) {
+                    due.push(i);
+                }
+            }
+            live_s
         };
         let (live_s, foresight_s) = if running == 0 {
             (live(), 0.0)
         } else {
-            rayon::join(live, || advance_foresights(&r, &mut self.actors, running))
+            rayon::join(live, || advance_foresights(&r, &mut self.running, running))
         };
+        for (a, f) in self.actors.iter_mut().zip(self.running.drain(..)) {
+            a.foresight = f;
+        }
         self.timings.live_physics_s += live_s;
         self.timings.foresight_s += foresight_s;
-        let end = now + dt as f64;
         self.time = end;
         self.stats.steps += 1;
-        self.due.clear();
-        for (i, a) in self.actors.iter_mut().enumerate() {
-            if a.after_step(&r, &self.state, self.ground, end, dt) {
-                self.due.push(i);
-            }
-        }
         self.decide(end);
         self.scan_contacts(end, cooldown);
         self.apply_hits(end, cooldown);
@@ -922,6 +944,7 @@ impl Stage {
             reported: self.reported,
             due: Vec::with_capacity(SCRATCH_CAPACITY),
             hits: Vec::with_capacity(SCRATCH_CAPACITY),
+            running: Vec::with_capacity(self.actors.len()),
             stats: self.stats,
             timings: self.timings,
             last_error: self.last_error.clone(),
@@ -940,6 +963,7 @@ impl Stage {
         self.ground = snapshot.ground;
         self.params = snapshot.params;
         self.actors.clone_from(&snapshot.actors);
+        self.running.reserve(self.actors.len());
         self.balls.clone_from(&snapshot.balls);
         self.next_actor = snapshot.next_actor;
         self.next_ball = snapshot.next_ball;
@@ -995,10 +1019,14 @@ fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
 /// are independent of one another and of the live world, so they run in parallel (rayon) —
 /// with the live world's step and with each other — with the same results on any number of
 /// threads. Returns the wall time they took, summed over threads, s.
-fn advance_foresights(r: &Reactor, actors: &mut [Actor], running: usize) -> f64 {
+fn advance_foresights(
+    r: &Reactor,
+    foresights: &mut [Option<Box<Foresight>>],
+    running: usize,
+) -> f64 {
     use rayon::prelude::*;
     let steps = r.config.foresight_steps_per_step;
-    let advance = |a: &mut Actor| match &mut a.foresight {
+    let advance = |f: &mut Option<Box<Foresight>>| match f {
         Some(f) if !f.is_done() => {
             let t = Instant::now();
             f.advance(r, steps);
@@ -1007,8 +1035,8 @@ fn advance_foresights(r: &Reactor, actors: &mut [Actor], running: usize) -> f64 
         _ => 0.0,
     };
     if running > 1 {
-        actors.par_iter_mut().map(advance).sum()
+        foresights.par_iter_mut().map(advance).sum()
     } else {
-        actors.iter_mut().map(advance).sum()
+        foresights.iter_mut().map(advance).sum()
     }
 }
