@@ -39,22 +39,21 @@ fn simulate_ball(base: BaseKind, ball: Ball) -> recoil::physics::Simulation {
     simulate(&scenario(base, ball)).unwrap()
 }
 
-#[test]
-fn servos_track_the_walk_with_the_root_pinned() {
-    let lib = library();
+/// The worst joint error, degrees, of servos set by `config` tracking `clip` with the pelvis
+/// pinned (after its first 0.1 s).
+fn worst_tracking_error(lib: &Library, clip: &recoil::Clip, config: &ControllerConfig) -> f32 {
     let c = &lib.character;
-    let walk = &lib.base(BaseKind::Walk).unwrap().clip;
-    let mut world = World::new(c, &walk.sample(0.0), PhysicsConfig::default());
-    world.make_dynamic(c, &walk.sample(0.0), &walk.body_velocities(c, 0.0));
+    let mut world = World::new(c, &clip.sample(0.0), PhysicsConfig::default());
+    world.make_dynamic(c, &clip.sample(0.0), &clip.body_velocities(c, 0.0));
     world.pin(Body::Pelvis);
-    let controller = Controller::new(c, &ControllerConfig::tracking());
+    let controller = Controller::new(c, config);
     let dt = world.dt();
     let mut worst = 0.0f32;
-    for step in 0..(walk.duration() / dt) as usize {
+    for step in 0..(clip.duration() / dt) as usize {
         let t = (step + 1) as f32 * dt;
-        let target = walk.sample(t);
+        let target = clip.sample(t);
         world.set_kinematic_target(c, &target);
-        controller.set_targets(&mut world, &target, Some((&walk.sample(t + dt), dt)));
+        controller.set_targets(&mut world, &target, Some((&clip.sample(t + dt), dt)));
         world.step();
         let pose = world.pose();
         if t > 0.1 {
@@ -66,11 +65,42 @@ fn servos_track_the_walk_with_the_root_pinned() {
             }
         }
     }
-    assert!(
-        worst.to_degrees() < 10.0,
-        "worst joint error {:.1}°",
-        worst.to_degrees()
-    );
+    worst.to_degrees()
+}
+
+#[test]
+fn servos_track_the_walk_with_the_root_pinned() {
+    let lib = library();
+    let walk = &lib.base(BaseKind::Walk).unwrap().clip;
+    let worst = worst_tracking_error(lib, walk, &ControllerConfig::tracking());
+    assert!(worst < 10.0, "worst joint error {worst:.1}°");
+}
+
+#[test]
+fn the_tracking_torque_limit_leaves_every_clip_tracked_as_well_as_unlimited() {
+    let lib = library();
+    let limited = ControllerConfig::tracking();
+    assert!(limited.torque_limit.is_some());
+    let unlimited = ControllerConfig {
+        torque_limit: None,
+        ..limited.clone()
+    };
+    let clips = lib
+        .entries
+        .iter()
+        .map(|e| &e.clip)
+        .chain([BaseKind::Walk, BaseKind::Idle].map(|k| &lib.base(k).unwrap().clip));
+    for clip in clips {
+        let (with, without) = (
+            worst_tracking_error(lib, clip, &limited),
+            worst_tracking_error(lib, clip, &unlimited),
+        );
+        assert!(
+            with <= without + 1.0,
+            "{}: worst joint error {with:.1}° limited, {without:.1}° unlimited",
+            clip.name
+        );
+    }
 }
 
 #[test]
@@ -453,4 +483,41 @@ fn a_slow_character_playing_motion_does_not_fling_a_ball_whatever_the_sign_of_it
         "a slowly moving body turned at {fastest_turn} rad/s"
     );
     assert!(fastest_ball < 1.5, "the ball left at {fastest_ball} m/s");
+}
+
+#[test]
+fn the_tracking_torque_limit_keeps_a_jumping_target_from_flinging_the_limb() {
+    let lib = library();
+    let c = &lib.character;
+    let walk = &lib.base(BaseKind::Walk).unwrap().clip;
+    let start = walk.sample(0.0);
+    // The left hip's target jumps 70° at once (as a pinched or crossed leg's servo sees it).
+    let mut target = start;
+    let thigh = Body::ThighL.index();
+    target.rotations[thigh] =
+        glam::Quat::from_axis_angle(glam::Vec3::X, 70f32.to_radians()) * target.rotations[thigh];
+    let fastest = |config: &ControllerConfig| {
+        let mut world = World::new(c, &start, PhysicsConfig::default());
+        world.make_dynamic(c, &start, &walk.body_velocities(c, 0.0));
+        world.pin(Body::Pelvis);
+        let controller = Controller::new(c, config);
+        let mut fastest = 0.0f32;
+        for _ in 0..240 {
+            controller.set_targets(&mut world, &target, None);
+            world.step();
+            for v in world.body_velocities() {
+                fastest = fastest.max(v.linear.length());
+            }
+        }
+        fastest
+    };
+    let limited = ControllerConfig::tracking();
+    let unlimited = ControllerConfig {
+        torque_limit: None,
+        ..limited.clone()
+    };
+    let explosion = recoil::physics::simulate::EXPLOSION_SPEED;
+    let (with, without) = (fastest(&limited), fastest(&unlimited));
+    assert!(without > explosion, "unlimited: {without:.1} m/s");
+    assert!(with < explosion, "limited: {with:.1} m/s");
 }

@@ -76,6 +76,17 @@ pub const DEFAULT_MAX_TARGET_RATE: f32 = 32.0;
 /// 2 × 4 it was 22°, 10°, 9°, 8° for the first four; the worst is the feet at toe-off, where
 /// the capture turns the foot 13° a frame).
 pub const TRACKING_HZ: f32 = 40.0;
+/// Largest torque per axis of the tracking preset, N·m: above any joint's in the library's
+/// clips (a strong person's hip or knee gives 250–300), so tracking a clip is unchanged, but
+/// bounded, so stiff servos pressing a limb through another against the floor cannot pump the
+/// pinch without end. Found in the crowd (120 actors, seed 7): a blend toward a mirrored side
+/// step crossed the legs against the floor and flung a foot at 31 m/s. Side by side with no
+/// limit: that explosion gone (120 actors, seeds 7, 9, 11, 13: 1 → 0); 12 seeds of 100
+/// actors, pops over 25° 2125 → 2072, float frames 79 → 80, 0 explosions both; `recoil
+/// quality --scenarios 160`, seeds 0, 1, 2: self-penetration p95 and regret p95 the same bits,
+/// planted-foot slide p90 3.8 / 3.4 / 3.6 → 3.6 / 3.7 / 3.8 cm. At 500 N·m self-penetration
+/// p95 rose (seed 0: 3.6 → 4.7 cm); at 300 a foot slid more.
+pub const TRACKING_TORQUE_LIMIT: f32 = 800.0;
 /// Natural frequencies of the ragdoll-like preset (pass 1 after an impact), Hz: the body gives
 /// way to the hit but keeps its feet for the few tenths of a second the reaction is searched
 /// over. Legs are stiffest (at 1.5 Hz everywhere the knees buckle within 0.3 s of any hit and
@@ -114,14 +125,15 @@ impl ControllerConfig {
         )
     }
 
-    /// Tracking gains: every group critically damped at [`TRACKING_HZ`].
+    /// Tracking gains: every group critically damped at [`TRACKING_HZ`], torques bounded by
+    /// [`TRACKING_TORQUE_LIMIT`].
     pub fn tracking() -> ControllerConfig {
         let g = Gains::critical(TRACKING_HZ);
         ControllerConfig {
             spine: g,
             arms: g,
             legs: g,
-            torque_limit: None,
+            torque_limit: Some(TRACKING_TORQUE_LIMIT),
             max_target_angle: DEFAULT_MAX_TARGET_ANGLE,
             max_target_rate: DEFAULT_MAX_TARGET_RATE,
         }
