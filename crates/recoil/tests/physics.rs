@@ -68,6 +68,14 @@ fn worst_tracking_error(lib: &Library, clip: &recoil::Clip, config: &ControllerC
     worst.to_degrees()
 }
 
+/// The tracking preset with unbounded torque.
+fn tracking_without_torque_limit() -> ControllerConfig {
+    ControllerConfig {
+        torque_limit: None,
+        ..ControllerConfig::tracking()
+    }
+}
+
 #[test]
 fn servos_track_the_walk_with_the_root_pinned() {
     let lib = library();
@@ -81,10 +89,7 @@ fn the_tracking_torque_limit_leaves_every_clip_tracked_as_well_as_unlimited() {
     let lib = library();
     let limited = ControllerConfig::tracking();
     assert!(limited.torque_limit.is_some());
-    let unlimited = ControllerConfig {
-        torque_limit: None,
-        ..limited.clone()
-    };
+    let unlimited = tracking_without_torque_limit();
     let clips = lib
         .entries
         .iter()
@@ -512,10 +517,7 @@ fn the_tracking_torque_limit_keeps_a_jumping_target_from_flinging_the_limb() {
         fastest
     };
     let limited = ControllerConfig::tracking();
-    let unlimited = ControllerConfig {
-        torque_limit: None,
-        ..limited.clone()
-    };
+    let unlimited = tracking_without_torque_limit();
     let explosion = recoil::physics::simulate::EXPLOSION_SPEED;
     let (with, without) = (fastest(&limited), fastest(&unlimited));
     assert!(without > explosion, "unlimited: {without:.1} m/s");
