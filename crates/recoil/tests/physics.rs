@@ -39,16 +39,20 @@ fn simulate_ball(base: BaseKind, ball: Ball) -> recoil::physics::Simulation {
     simulate(&scenario(base, ball)).unwrap()
 }
 
-/// The worst joint error, degrees, of servos set by `config` tracking `clip` with the pelvis
-/// pinned (after its first 0.1 s).
-fn worst_tracking_error(lib: &Library, clip: &recoil::Clip, config: &ControllerConfig) -> f32 {
+/// The worst error of each joint (the one into each body), degrees, of servos set by `config`
+/// tracking `clip` with the pelvis pinned (after its first 0.1 s).
+fn worst_tracking_errors(
+    lib: &Library,
+    clip: &recoil::Clip,
+    config: &ControllerConfig,
+) -> [f32; recoil::BODY_COUNT] {
     let c = &lib.character;
     let mut world = World::new(c, &clip.sample(0.0), PhysicsConfig::default());
     world.make_dynamic(c, &clip.sample(0.0), &clip.body_velocities(c, 0.0));
     world.pin(Body::Pelvis);
     let controller = Controller::new(c, config);
     let dt = world.dt();
-    let mut worst = 0.0f32;
+    let mut worst = [0.0f32; recoil::BODY_COUNT];
     for step in 0..(clip.duration() / dt) as usize {
         let t = (step + 1) as f32 * dt;
         let target = clip.sample(t);
@@ -58,21 +62,27 @@ fn worst_tracking_error(lib: &Library, clip: &recoil::Clip, config: &ControllerC
         let pose = world.pose();
         if t > 0.1 {
             for b in Body::ALL.iter().skip(1) {
-                worst = worst.max(rotation_angle_between(
-                    pose.rotations[b.index()],
-                    target.rotations[b.index()],
-                ));
+                let i = b.index();
+                let error = rotation_angle_between(pose.rotations[i], target.rotations[i]);
+                worst[i] = worst[i].max(error.to_degrees());
             }
         }
     }
-    worst.to_degrees()
+    worst
 }
 
 /// The tracking preset with unbounded torque.
 fn tracking_without_torque_limit() -> ControllerConfig {
+    let unlimited = |g: recoil::physics::Gains| recoil::physics::Gains {
+        max_torque: None,
+        ..g
+    };
+    let t = ControllerConfig::tracking();
     ControllerConfig {
-        torque_limit: None,
-        ..ControllerConfig::tracking()
+        spine: unlimited(t.spine),
+        arms: unlimited(t.arms),
+        legs: unlimited(t.legs),
+        ..t
     }
 }
 
@@ -80,32 +90,58 @@ fn tracking_without_torque_limit() -> ControllerConfig {
 fn servos_track_the_walk_with_the_root_pinned() {
     let lib = library();
     let walk = &lib.base(BaseKind::Walk).unwrap().clip;
-    let worst = worst_tracking_error(lib, walk, &ControllerConfig::tracking());
+    let errors = worst_tracking_errors(lib, walk, &ControllerConfig::tracking());
+    let worst = errors.iter().fold(0.0f32, |a, b| a.max(*b));
     assert!(worst < 10.0, "worst joint error {worst:.1}°");
 }
 
+/// A clip whose forearm comes this near the floor reaches for it (the falls and the dive roll:
+/// 0–8 cm; the steps 64 cm and more), m: against a pinned root the hands' push is a press no
+/// arm of human strength holds, and the clip is not compared.
+const HAND_ON_FLOOR_M: f32 = 0.1;
+
 #[test]
-fn the_tracking_torque_limit_leaves_every_clip_tracked_as_well_as_unlimited() {
+fn the_tracking_torque_limits_leave_the_clips_tracked_as_well_as_unlimited() {
     let lib = library();
+    let c = &lib.character;
     let limited = ControllerConfig::tracking();
-    assert!(limited.torque_limit.is_some());
     let unlimited = tracking_without_torque_limit();
+    let forearms = [Body::ForearmL, Body::ForearmR];
     let clips = lib
         .entries
         .iter()
         .map(|e| &e.clip)
         .chain([BaseKind::Walk, BaseKind::Idle].map(|k| &lib.base(k).unwrap().clip));
+    let mut checked = 0;
     for clip in clips {
+        let hands_down = (0..clip.frame_count()).any(|f| {
+            let bodies = recoil::motion::forward_kinematics(c, &clip.sample_frame(f as f32));
+            forearms.iter().any(|b| {
+                let t = bodies[b.index()];
+                c.shapes[b.index()].lowest_point(t.position, t.rotation) < HAND_ON_FLOOR_M
+            })
+        });
+        if hands_down {
+            continue;
+        }
+        checked += 1;
         let (with, without) = (
-            worst_tracking_error(lib, clip, &limited),
-            worst_tracking_error(lib, clip, &unlimited),
+            worst_tracking_errors(lib, clip, &limited),
+            worst_tracking_errors(lib, clip, &unlimited),
         );
-        assert!(
-            with <= without + 1.0,
-            "{}: worst joint error {with:.1}° limited, {without:.1}° unlimited",
-            clip.name
-        );
+        for b in Body::ALL.iter().skip(1) {
+            let i = b.index();
+            assert!(
+                with[i] <= without[i] + 1.0,
+                "{} {}: worst error {:.1}° limited, {:.1}° unlimited",
+                clip.name,
+                b.name(),
+                with[i],
+                without[i]
+            );
+        }
     }
+    assert!(checked >= 8, "{checked} clips checked");
 }
 
 #[test]
@@ -491,7 +527,7 @@ fn a_slow_character_playing_motion_does_not_fling_a_ball_whatever_the_sign_of_it
 }
 
 #[test]
-fn the_tracking_torque_limit_keeps_a_jumping_target_from_flinging_the_limb() {
+fn the_tracking_torque_limits_keep_a_jumping_target_from_flinging_the_limb() {
     let lib = library();
     let c = &lib.character;
     let walk = &lib.base(BaseKind::Walk).unwrap().clip;

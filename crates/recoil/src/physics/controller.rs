@@ -19,11 +19,14 @@ use rapier3d::prelude::{JointAxis, MotorModel};
 use serde::Serialize;
 use std::ops::RangeInclusive;
 
-/// PD gains of a joint group: `kp` in 1/s², `kd` in 1/s (they multiply I_eff in kg·m²).
+/// PD gains of a joint group: `kp` in 1/s², `kd` in 1/s (they multiply I_eff in kg·m²), and
+/// the group's strength.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Gains {
     pub kp: f32,
     pub kd: f32,
+    /// Largest torque per axis of the group's joints, N·m (`None`: unlimited).
+    pub max_torque: Option<f32>,
 }
 
 impl Gains {
@@ -33,11 +36,12 @@ impl Gains {
         Gains {
             kp: w * w,
             kd: 2.0 * w,
+            max_torque: None,
         }
     }
 }
 
-/// Gains per joint group and an optional torque limit.
+/// Gains (and strength) per joint group.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct ControllerConfig {
     /// Waist, back, neck.
@@ -46,8 +50,6 @@ pub struct ControllerConfig {
     pub arms: Gains,
     /// Hips, knees, ankles.
     pub legs: Gains,
-    /// Largest torque per axis, N·m (`None`: unlimited).
-    pub torque_limit: Option<f32>,
     /// Largest target rotation of a joint from its rest, radians: see
     /// [`DEFAULT_MAX_TARGET_ANGLE`].
     pub max_target_angle: f32,
@@ -87,6 +89,19 @@ pub const TRACKING_HZ: f32 = 40.0;
 /// planted-foot slide p90 3.8 / 3.4 / 3.6 → 3.6 / 3.7 / 3.8 cm. At 500 N·m self-penetration
 /// p95 rose (seed 0: 3.6 → 4.7 cm); at 300 a foot slid more.
 pub const TRACKING_TORQUE_LIMIT: f32 = 800.0;
+/// Largest torque per axis of the tracking preset's shoulders and elbows, N·m: a strong
+/// person's (shoulder flexion 60–110, elbow 50–80). Found watching crowd actors stand on their
+/// heads: a body falling forward toward a lying clip lands on stiff arms that hold it up like
+/// a pole, and it pivots over its head; arms of human strength give, and it folds onto the
+/// floor. Side by side with the arms at [`TRACKING_TORQUE_LIMIT`], 12 seeds of 100 actors
+/// (`recoil crowd`): actor-frames standing on the head 243 → 38, pops over 25° 2072 → 1763,
+/// float frames 80 → 24, 0 explosions both (at 200 N·m: 58, 2087, 51 and one explosion; at 60:
+/// 18, 1808, 24); `recoil quality --scenarios 160`, seeds 0, 1, 2: self-penetration, regret,
+/// direction and give unchanged. Tracked with the pelvis pinned, every clip that keeps its
+/// hands off the floor (the steps, the walk, the idle) follows as well as unlimited; those
+/// reaching for the floor push against the pinned root (the dive roll's worst joint 34.7 →
+/// 47.3°).
+pub const TRACKING_ARM_TORQUE_LIMIT: f32 = 100.0;
 /// Natural frequencies of the ragdoll-like preset (pass 1 after an impact), Hz: the body gives
 /// way to the hit but keeps its feet for the few tenths of a second the reaction is searched
 /// over. Legs are stiffest (at 1.5 Hz everywhere the knees buckle within 0.3 s of any hit and
@@ -99,7 +114,7 @@ pub const RAGDOLL_LEGS_HZ: f32 = 8.0;
 
 /// Valid servo gains: kp in 1/s², kd in 1/s (the tracking gains are ≈ 6.3e4 and 500).
 pub const GAIN_RANGE: RangeInclusive<f32> = 0.0..=1.0e7;
-/// Valid [`ControllerConfig::torque_limit`], N·m.
+/// Valid [`Gains::max_torque`], N·m.
 pub const TORQUE_LIMIT_RANGE: RangeInclusive<f32> = 0.0..=1.0e6;
 
 impl ControllerConfig {
@@ -109,9 +124,9 @@ impl ControllerConfig {
         for g in [self.spine, self.arms, self.legs] {
             check_range("kp", g.kp, &GAIN_RANGE)?;
             check_range("kd", g.kd, &GAIN_RANGE)?;
-        }
-        if let Some(t) = self.torque_limit {
-            check_range("torque_limit", t, &TORQUE_LIMIT_RANGE)?;
+            if let Some(t) = g.max_torque {
+                check_range("max_torque", t, &TORQUE_LIMIT_RANGE)?;
+            }
         }
         check_range(
             "max_target_angle",
@@ -126,14 +141,19 @@ impl ControllerConfig {
     }
 
     /// Tracking gains: every group critically damped at [`TRACKING_HZ`], torques bounded by
-    /// [`TRACKING_TORQUE_LIMIT`].
+    /// [`TRACKING_TORQUE_LIMIT`] (the arms by [`TRACKING_ARM_TORQUE_LIMIT`]).
     pub fn tracking() -> ControllerConfig {
-        let g = Gains::critical(TRACKING_HZ);
+        let g = Gains {
+            max_torque: Some(TRACKING_TORQUE_LIMIT),
+            ..Gains::critical(TRACKING_HZ)
+        };
         ControllerConfig {
             spine: g,
-            arms: g,
+            arms: Gains {
+                max_torque: Some(TRACKING_ARM_TORQUE_LIMIT),
+                ..g
+            },
             legs: g,
-            torque_limit: Some(TRACKING_TORQUE_LIMIT),
             max_target_angle: DEFAULT_MAX_TARGET_ANGLE,
             max_target_rate: DEFAULT_MAX_TARGET_RATE,
         }
@@ -145,7 +165,6 @@ impl ControllerConfig {
             spine: Gains::critical(RAGDOLL_SPINE_HZ),
             arms: Gains::critical(RAGDOLL_ARMS_HZ),
             legs: Gains::critical(RAGDOLL_LEGS_HZ),
-            torque_limit: None,
             max_target_angle: DEFAULT_MAX_TARGET_ANGLE,
             max_target_rate: DEFAULT_MAX_TARGET_RATE,
         }
@@ -197,7 +216,7 @@ pub fn subtree_inertia(character: &Character) -> [Vec3; BODY_COUNT] {
 pub struct Controller {
     stiffness: [Vec3; BODY_COUNT],
     damping: [Vec3; BODY_COUNT],
-    torque_limit: Option<f32>,
+    max_torque: [Option<f32>; BODY_COUNT],
     max_target_angle: f32,
     max_target_rate: f32,
 }
@@ -209,7 +228,7 @@ impl Controller {
         Controller {
             stiffness: std::array::from_fn(|i| inertia[i] * config.gains(Body::ALL[i]).kp),
             damping: std::array::from_fn(|i| inertia[i] * config.gains(Body::ALL[i]).kd),
-            torque_limit: config.torque_limit,
+            max_torque: std::array::from_fn(|i| config.gains(Body::ALL[i]).max_torque),
             max_target_angle: config.max_target_angle,
             max_target_rate: config.max_target_rate,
         }
@@ -268,7 +287,7 @@ impl Controller {
                     self.stiffness[i][axis],
                     self.damping[i][axis],
                 );
-                if let Some(limit) = self.torque_limit {
+                if let Some(limit) = self.max_torque[i] {
                     joint.data.set_motor_max_force(ja, limit);
                 }
             }
