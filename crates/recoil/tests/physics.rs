@@ -559,3 +559,26 @@ fn the_tracking_torque_limits_keep_a_jumping_target_from_flinging_the_limb() {
     assert!(without > explosion, "unlimited: {without:.1} m/s");
     assert!(with < explosion, "limited: {with:.1} m/s");
 }
+
+#[test]
+fn servos_set_their_own_torque_bounds_whatever_drove_the_joint_before() {
+    let lib = library();
+    let c = &lib.character;
+    let pose = lib.base(BaseKind::Idle).unwrap().clip.sample(0.0);
+    let mut world = World::new(c, &pose, PhysicsConfig::default());
+    let bound = |world: &World, body: Body| {
+        let handle = world.ragdoll.joints[body.index()].unwrap();
+        let joint = world.state.impulse_joints.get(handle).unwrap();
+        joint.data.motors.map(|m| m.max_force)
+    };
+    let tracking = ControllerConfig::tracking();
+    Controller::new(c, &tracking).set_targets(&mut world, &pose, None);
+    let arm = tracking.arms.max_torque.unwrap();
+    let leg = tracking.legs.max_torque.unwrap();
+    assert_eq!(bound(&world, Body::ForearmL)[3..], [arm; 3]);
+    assert_eq!(bound(&world, Body::ShinR)[3..], [leg; 3]);
+    // A repeat hit hands the joints to the unbounded pass-1 servos.
+    Controller::new(c, &ControllerConfig::ragdoll_like()).set_targets(&mut world, &pose, None);
+    assert_eq!(bound(&world, Body::ForearmL)[3..], [f32::MAX; 3]);
+    assert_eq!(bound(&world, Body::ShinR)[3..], [f32::MAX; 3]);
+}

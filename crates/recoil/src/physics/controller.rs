@@ -94,10 +94,11 @@ pub const TRACKING_TORQUE_LIMIT: f32 = 800.0;
 /// heads: a body falling forward toward a lying clip lands on stiff arms that hold it up like
 /// a pole, and it pivots over its head; arms of human strength give, and it folds onto the
 /// floor. Side by side with the arms at [`TRACKING_TORQUE_LIMIT`], 12 seeds of 100 actors
-/// (`recoil crowd`): actor-frames standing on the head 243 → 38, pops over 25° 2072 → 1763,
-/// float frames 80 → 24, 0 explosions both (at 200 N·m: 58, 2087, 51 and one explosion; at 60:
-/// 18, 1808, 24); `recoil quality --scenarios 160`, seeds 0, 1, 2: self-penetration, regret,
-/// direction and give unchanged. Tracked with the pelvis pinned, every clip that keeps its
+/// (`recoil crowd`): actor-frames standing on the head 243 → 14, pops over 25° 2072 → 1894,
+/// float frames 80 → 19, 0 explosions both (measured before a fix that resets a bound a joint
+/// no longer has, at 200 N·m: 58 headstand frames, 2087 pops, 51 float frames and one
+/// explosion; at 100: 38, 1763, 24; at 60: 18, 1808, 24); `recoil quality --scenarios 160`,
+/// seeds 0, 1, 2: self-penetration, regret, direction and give unchanged. Tracked with the pelvis pinned, every clip that keeps its
 /// hands off the floor (the steps, the walk, the idle) follows as well as unlimited; those
 /// reaching for the floor push against the pinned root (the dive roll's worst joint 34.7 →
 /// 47.3°).
@@ -287,9 +288,11 @@ impl Controller {
                     self.stiffness[i][axis],
                     self.damping[i][axis],
                 );
-                if let Some(limit) = self.max_torque[i] {
-                    joint.data.set_motor_max_force(ja, limit);
-                }
+                // Every call sets it: a joint driven by bounded servos and then by unbounded
+                // ones (a lookahead, then a repeat hit's pass-1) must not keep the old bound.
+                joint
+                    .data
+                    .set_motor_max_force(ja, self.max_torque[i].unwrap_or(f32::MAX));
             }
         }
     }
