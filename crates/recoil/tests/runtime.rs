@@ -1022,6 +1022,48 @@ fn a_poorly_fitting_candidate_is_widened_to_the_entry_that_fits() {
     assert!(!widened && kept.clip == poor.clip);
 }
 
+/// A body lying face down at fs is not joined onto a clip frame lying face up (or the other
+/// way), which the blend would roll it over to reach, while a candidate that keeps the way it
+/// lies is offered — even one that fits worse. Alone, the turning one is still taken.
+#[test]
+fn an_alignment_that_turns_a_lying_body_over_is_taken_only_when_nothing_else_is_offered() {
+    use recoil::response::align::{Alignment, MotionFeatures};
+    let reactor = reactor();
+    let library = &reactor.library;
+    let fall = library
+        .entries
+        .iter()
+        .position(|e| e.name == "fall_forward" && !e.mirrored)
+        .expect("entry");
+    let clip = &library.entries[fall].clip;
+    let fps = clip.fps();
+    let frames = (reactor.track_s() * fps).ceil() as usize + 1;
+    let poses = &clip.poses()[clip.frame_count() - frames..];
+    let track = MotionFeatures::new("lying face down", &library.character, poses, fps).unwrap();
+    let alone: Vec<_> = (0..library.entries.len())
+        .filter(|&k| k != fall)
+        .map(|k| reactor.align_candidates(&track, &[k]).unwrap())
+        .collect();
+    let (turning, keeping): (Vec<&Alignment>, Vec<&Alignment>) =
+        alone.iter().partition(|a| reactor.turns_over(&track, a));
+    assert!(!turning.is_empty() && !keeping.is_empty());
+    // A turning candidate that fits better than one that keeps the way.
+    let (worse, better) = keeping
+        .iter()
+        .find_map(|k| turning.iter().find(|t| t.error < k.error).map(|t| (*k, *t)))
+        .expect("a turning fit better than a keeping one");
+    let chosen = reactor
+        .align_candidates(&track, &[better.clip, worse.clip])
+        .unwrap();
+    assert_eq!(chosen.clip, worse.clip);
+    assert!(reactor.turns_over(&track, better));
+    // The same join from a standing body turns nothing over.
+    let standing =
+        MotionFeatures::new("standing", &library.character, &clip.poses()[..1], fps).unwrap();
+    let from_standing = Alignment { fs: 0.0, ..*better };
+    assert!(!reactor.turns_over(&standing, &from_standing));
+}
+
 #[test]
 fn a_decision_that_fits_nothing_is_put_off_and_taken_again_from_where_the_body_is() {
     // Every alignment "fits nothing" (D above 0): each decision is put off, twice, and the

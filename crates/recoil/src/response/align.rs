@@ -11,7 +11,7 @@
 //!   row brings no improvement, then BFGS on continuous (fs, fm) from the best grid points.
 
 use crate::character::{BODY_COUNT, Character};
-use crate::motion::heading::ground_yaw;
+use crate::motion::heading::{faces_down, ground_yaw};
 use crate::motion::pose::rotation_angle_between;
 use crate::motion::{Pose, forward_kinematics};
 use crate::response::bfgs::{BfgsConfig, Differences, minimize};
@@ -188,6 +188,15 @@ impl MotionFeatures {
     /// Number of frames.
     pub fn frames(&self) -> usize {
         self.root.len()
+    }
+
+    /// How the motion lies at frame `f` (the nearest frame, clamped): `Some(true)` face down,
+    /// `Some(false)` face up ([`faces_down`]), `None` with the pelvis at or above `height` m.
+    pub fn lying_way(&self, f: f32, height: f32) -> Option<bool> {
+        let (i, u) = self.at(f);
+        let i = (i + usize::from(u >= 0.5)).min(self.frames() - 1);
+        let pelvis = i * BODY_COUNT;
+        (self.positions[pelvis].y < height).then(|| faces_down(self.rotations[pelvis]))
     }
 
     /// The same data, joined only within `join`.

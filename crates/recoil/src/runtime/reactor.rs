@@ -900,9 +900,36 @@ impl Reactor {
             .map(|a| a.clip)
             .collect();
         Ok(match self.align_candidates(body_data, &refine) {
-            Ok(wide) if wide.error < best.error => (wide, true),
+            Ok(wide) if self.is_better(body_data, &wide, &best) => (wide, true),
             _ => (best, true),
         })
+    }
+
+    /// Whether alignment `a` on the decision track `body_data` turns a lying body over: the
+    /// track lies one way at fs and the clip the other at fm (face down, face up), so the
+    /// blend would roll the body over.
+    pub fn turns_over(&self, body_data: &MotionFeatures, a: &Alignment) -> bool {
+        let height = self.config.lying_pelvis_height;
+        let Some(clip) = self.entries.get(a.clip) else {
+            return false;
+        };
+        match (
+            body_data.lying_way(a.fs, height),
+            clip.lying_way(a.fm, height),
+        ) {
+            (Some(sim), Some(clip)) => sim != clip,
+            _ => false,
+        }
+    }
+
+    /// Whether `a` is a better choice than `b`: it does not turn the body over where `b`
+    /// does ([`Reactor::turns_over`]), or both alike and it fits better.
+    fn is_better(&self, body_data: &MotionFeatures, a: &Alignment, b: &Alignment) -> bool {
+        match (self.turns_over(body_data, a), self.turns_over(body_data, b)) {
+            (false, true) => true,
+            (true, false) => false,
+            _ => a.error < b.error,
+        }
     }
 
     /// The best optimised alignment among `candidates` on a decision track.
@@ -922,7 +949,7 @@ impl Reactor {
                 &self.config.window,
                 &self.config.search,
             )?;
-            if best.is_none_or(|b| a.error < b.error) {
+            if best.is_none_or(|b| self.is_better(body_data, &a, &b)) {
                 best = Some(a);
             }
         }
