@@ -191,8 +191,12 @@ impl MotionFeatures {
     }
 
     /// How the motion lies at frame `f` (the nearest frame, clamped): `Some(true)` face down,
-    /// `Some(false)` face up ([`faces_down`]), `None` with the pelvis at or above `height` m.
+    /// `Some(false)` face up ([`faces_down`]), `None` with the pelvis at or above `height` m
+    /// (or no frames).
     pub fn lying_way(&self, f: f32, height: f32) -> Option<bool> {
+        if self.frames() == 0 {
+            return None;
+        }
         let (i, u) = self.at(f);
         let i = (i + usize::from(u >= 0.5)).min(self.frames() - 1);
         let pelvis = i * BODY_COUNT;

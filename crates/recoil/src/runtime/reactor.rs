@@ -863,7 +863,8 @@ impl Reactor {
 
     /// The reaction aligned on a decision track: the best optimised alignment among
     /// `candidates`, or, where that fits poorly ([`ReactorConfig::widen`]), the best after
-    /// screening every other entry (`true`: widened).
+    /// screening every other entry (`true`: widened); a choice that keeps a lying body's way
+    /// comes before one that fits better ([`Reactor::turns_over`]).
     pub fn align_choice(
         &self,
         body_data: &MotionFeatures,
@@ -932,7 +933,8 @@ impl Reactor {
         }
     }
 
-    /// The best optimised alignment among `candidates` on a decision track.
+    /// The best optimised alignment among `candidates` on a decision track: the best fit among
+    /// those that keep a lying body's way, if any do ([`Reactor::turns_over`]).
     pub fn align_candidates(
         &self,
         body_data: &MotionFeatures,
