@@ -98,10 +98,10 @@ pub const TRACKING_TORQUE_LIMIT: f32 = 800.0;
 /// float frames 80 → 19, 0 explosions both (measured before a fix that resets a bound a joint
 /// no longer has, at 200 N·m: 58 headstand frames, 2087 pops, 51 float frames and one
 /// explosion; at 100: 38, 1763, 24; at 60: 18, 1808, 24); `recoil quality --scenarios 160`,
-/// seeds 0, 1, 2: self-penetration, regret, direction and give unchanged. Tracked with the pelvis pinned, every clip that keeps its
-/// hands off the floor (the steps, the walk, the idle) follows as well as unlimited; those
-/// reaching for the floor push against the pinned root (the dive roll's worst joint 34.7 →
-/// 47.3°).
+/// seeds 0, 1, 2: self-penetration, regret, direction and give unchanged. Tracked with the
+/// pelvis pinned, every clip that keeps its hands off the floor (the steps, the walk, the
+/// idle) follows as well as unlimited; those reaching for the floor push against the pinned
+/// root (the dive roll's worst joint 34.7 → 47.3°).
 pub const TRACKING_ARM_TORQUE_LIMIT: f32 = 100.0;
 /// Natural frequencies of the ragdoll-like preset (pass 1 after an impact), Hz: the body gives
 /// way to the hit but keeps its feet for the few tenths of a second the reaction is searched
