@@ -582,3 +582,65 @@ fn servos_set_their_own_torque_bounds_whatever_drove_the_joint_before() {
     assert_eq!(bound(&world, Body::ForearmL)[3..], [f32::MAX; 3]);
     assert_eq!(bound(&world, Body::ShinR)[3..], [f32::MAX; 3]);
 }
+
+/// The joint-local rotations of the first of `copies` ragdolls, side by side in one world
+/// without gravity or ground, after their servos (the tracking preset) have followed the walk
+/// for 0.5 s from its first frame.
+fn tracked_in_a_world_of(copies: usize) -> recoil::Pose {
+    use recoil::physics::ragdoll::{
+        RagdollHooks, empty_state, insert_ragdoll, pose_from_transforms, step_state,
+    };
+    let lib = library();
+    let c = &lib.character;
+    let walk = &lib.base(BaseKind::Walk).unwrap().clip;
+    let physics = PhysicsConfig {
+        gravity: glam::Vec3::ZERO,
+        ..PhysicsConfig::default()
+    };
+    let params = physics.integration_parameters();
+    let controller = Controller::new(c, &ControllerConfig::tracking());
+    let mut state = empty_state();
+    let start = walk.sample(0.0);
+    let ragdolls: Vec<_> = (0..copies)
+        .map(|k| {
+            let mut pose = start;
+            pose.root_position.x += 3.0 * k as f32;
+            let r = insert_ragdoll(&mut state, c, &pose, &physics, k as u32);
+            let transforms = r.transforms(&state);
+            r.make_dynamic(&mut state, &transforms, &walk.body_velocities(c, 0.0));
+            r
+        })
+        .collect();
+    let mut pipeline = rapier3d::prelude::PhysicsPipeline::new();
+    let hooks = RagdollHooks {
+        max_ball_press: 0.01,
+    };
+    for step in 0..(0.5 / params.dt).round() as usize {
+        let t = (step + 1) as f32 * params.dt;
+        let (target, next) = (walk.sample(t), walk.sample(t + params.dt));
+        for r in &ragdolls {
+            controller.drive(&mut state, r, &target, Some((&next, params.dt)));
+        }
+        step_state(&mut pipeline, &params, &hooks, physics.gravity, &mut state);
+    }
+    pose_from_transforms(&ragdolls[0].transforms(&state))
+}
+
+/// The vendored rapier solves the servos' angular motors four joints at a time (SIMD rows)
+/// where a world has many ragdolls, one at a time where it has one
+/// (`vendor/rapier3d/PATCHES.md`): both must move a ragdoll alike.
+#[test]
+fn servos_move_a_ragdoll_alike_alone_and_among_a_hundred() {
+    let alone = tracked_in_a_world_of(1);
+    let crowded = tracked_in_a_world_of(100);
+    let target = library().base(BaseKind::Walk).unwrap().clip.sample(0.5);
+    for b in Body::ALL.iter().skip(1) {
+        let i = b.index();
+        let apart = rotation_angle_between(alone.rotations[i], crowded.rotations[i]).to_degrees();
+        assert!(apart < 0.5, "{b:?}: {apart:.3}° apart");
+        for pose in [&alone, &crowded] {
+            let error = rotation_angle_between(pose.rotations[i], target.rotations[i]).to_degrees();
+            assert!(error < 15.0, "{b:?}: {error:.1}° off the walk");
+        }
+    }
+}
