@@ -1,6 +1,8 @@
-//! Physics cost: one 120 Hz step and one simulated second, for one ragdoll and for ten in one
-//! world, each ragdoll dynamic on the ground with its PD servos holding the fight-idle pose.
-//! `cargo bench -p recoil --bench physics`; ms per simulated second is the "1 s" rows' time.
+//! Physics cost: one 120 Hz step and one simulated second, for one ragdoll and for ten and a
+//! hundred in one world, each ragdoll dynamic on the ground with its PD servos holding the
+//! fight-idle pose. A hundred is enough for rapier to solve the servos' joints four at a time
+//! (`vendor/rapier3d/PATCHES.md`). `cargo bench -p recoil --bench physics`; ms per simulated
+//! second is the "1 s" rows' time.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use glam::Vec3;
@@ -9,7 +11,7 @@ use recoil::physics::ragdoll::{Ragdoll, insert_ragdoll};
 use recoil::physics::{Controller, ControllerConfig, PhysicsConfig, World};
 use recoil::{Library, Pose};
 
-/// Spacing of the ragdolls in the ten-ragdoll world, m.
+/// Spacing of the ragdolls in the many-ragdoll worlds, m.
 const SPACING: f32 = 1.5;
 
 fn world_with(lib: &Library, count: usize) -> (World, Vec<Ragdoll>, Controller, Pose) {
@@ -38,7 +40,7 @@ fn world_with(lib: &Library, count: usize) -> (World, Vec<Ragdoll>, Controller, 
 fn bench(c: &mut Criterion) {
     let lib = Library::embedded().expect("library");
     let mut group = c.benchmark_group("physics");
-    for count in [1usize, 10] {
+    for count in [1usize, 10, 100] {
         let (mut world, _others, _controller, _pose) = world_with(&lib, count);
         // Let contacts settle so the step measured is a steady one.
         for _ in 0..48 {
