@@ -376,6 +376,43 @@ fn thread_counts_do_not_change_the_bits() {
     assert_eq!(hash_with(1), hash_with(2));
 }
 
+/// A crowd with dozens of simulated ragdolls at once: enough for rapier to solve their servo
+/// joints four at a time (SIMD rows, `vendor/rapier3d/PATCHES.md`), which the three-actor
+/// stages above never reach.
+#[test]
+fn a_crowd_on_the_simd_servo_rows_gives_the_same_bits_on_one_and_two_threads() {
+    use recoil::training::crowd::{CrowdConfig, crowd};
+    let config = CrowdConfig {
+        actors: 60,
+        seconds: 1.5,
+        seed: 5,
+        hit_rate: 4.0,
+        ..CrowdConfig::default()
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| crowd(reactor(), &config, &|| {})).unwrap()
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one.pose_hash, two.pose_hash);
+    // Most of the crowd reacting for most of the run (some 30 simulated ragdolls' joints fill
+    // rapier's 64-joint colours).
+    assert!(
+        one.reacting_share > 0.6,
+        "reacting share {}",
+        one.reacting_share
+    );
+    assert!(
+        one.stats.decisions >= 30,
+        "{} decisions",
+        one.stats.decisions
+    );
+    assert_eq!((one.nan, one.explosions), (0, 0));
+}
+
 #[test]
 fn bad_input_is_a_typed_error_and_leaves_the_stage_untouched() {
     let (mut stage, ids) = busy_stage();
