@@ -613,7 +613,7 @@ fn tracked_in_a_world_of(copies: usize) -> recoil::Pose {
         .collect();
     let mut pipeline = rapier3d::prelude::PhysicsPipeline::new();
     let hooks = RagdollHooks {
-        max_ball_press: 0.01,
+        max_ball_press: recoil::runtime::reactor::DEFAULT_MAX_BALL_PRESS,
     };
     for step in 0..(0.5 / params.dt).round() as usize {
         let t = (step + 1) as f32 * params.dt;
