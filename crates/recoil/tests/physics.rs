@@ -585,8 +585,9 @@ fn servos_set_their_own_torque_bounds_whatever_drove_the_joint_before() {
 
 /// The joint-local rotations of the first of `copies` ragdolls, side by side in one world
 /// without gravity or ground, after their servos (the tracking preset) have followed the walk
-/// for 0.5 s from its first frame.
-fn tracked_in_a_world_of(copies: usize) -> recoil::Pose {
+/// for 0.5 s from its first frame; colors of `min_wide_joint_color` joints or more are solved
+/// on rapier's SIMD rows.
+fn tracked_in_a_world_of(copies: usize, min_wide_joint_color: usize) -> recoil::Pose {
     use recoil::physics::ragdoll::{
         RagdollHooks, empty_state, insert_ragdoll, pose_from_transforms, step_state,
     };
@@ -595,6 +596,7 @@ fn tracked_in_a_world_of(copies: usize) -> recoil::Pose {
     let walk = &lib.base(BaseKind::Walk).unwrap().clip;
     let physics = PhysicsConfig {
         gravity: glam::Vec3::ZERO,
+        min_wide_joint_color,
         ..PhysicsConfig::default()
     };
     let params = physics.integration_parameters();
@@ -627,18 +629,23 @@ fn tracked_in_a_world_of(copies: usize) -> recoil::Pose {
 }
 
 /// The vendored rapier solves the servos' angular motors four joints at a time (SIMD rows)
-/// where a world has many ragdolls, one at a time where it has one
-/// (`vendor/rapier3d/PATCHES.md`): both must move a ragdoll alike.
+/// or one at a time (scalar rows), by the size of the joint colors
+/// (`vendor/rapier3d/PATCHES.md`): a ragdoll alone on the scalar rows, alone on the SIMD
+/// rows (partly filled lanes) and among a hundred on the SIMD rows must move alike.
 #[test]
-fn servos_move_a_ragdoll_alike_alone_and_among_a_hundred() {
-    let alone = tracked_in_a_world_of(1);
-    let crowded = tracked_in_a_world_of(100);
+fn servos_move_a_ragdoll_alike_on_the_scalar_and_the_simd_rows() {
+    let scalar = tracked_in_a_world_of(1, usize::MAX);
+    let wide = PhysicsConfig::default().min_wide_joint_color;
+    let alone = tracked_in_a_world_of(1, wide);
+    let crowded = tracked_in_a_world_of(100, wide);
     let target = library().base(BaseKind::Walk).unwrap().clip.sample(0.5);
     for b in Body::ALL.iter().skip(1) {
         let i = b.index();
-        let apart = rotation_angle_between(alone.rotations[i], crowded.rotations[i]).to_degrees();
-        assert!(apart < 0.5, "{b:?}: {apart:.3}° apart");
         for pose in [&alone, &crowded] {
+            let apart = rotation_angle_between(scalar.rotations[i], pose.rotations[i]).to_degrees();
+            assert!(apart < 0.5, "{b:?}: {apart:.3}° apart");
+        }
+        for pose in [&scalar, &alone, &crowded] {
             let error = rotation_angle_between(pose.rotations[i], target.rotations[i]).to_degrees();
             assert!(error < 15.0, "{b:?}: {error:.1}° off the walk");
         }

@@ -283,17 +283,23 @@ fn busy_frame(stage: &mut Stage, ids: &[ActorId], frame: usize) -> u64 {
     stage.pose_hash()
 }
 
-/// Joint limits handed to the solver only near their bounds (the default) give the same bits
-/// as every limit solved every step — through hard hits and falls, where limbs reach their
-/// bounds: the limits left out could only push nothing.
+/// On the scalar joint rows, joint limits handed to the solver only near their bounds give the
+/// same bits as every limit solved every step (the default) — through hard hits and falls,
+/// where limbs reach their bounds: the limits left out could only push nothing.
 #[test]
-fn limits_solved_only_near_their_bounds_change_nothing() {
-    let mut config = ReactorConfig::default();
-    config.physics.limit_margin = None;
-    config.foresight_physics.limit_margin = None;
-    let library = Library::embedded().unwrap();
-    let selector = Box::new(DefaultSelector::new(1).unwrap());
-    let every = Arc::new(Reactor::new(library, selector, config).unwrap());
+fn limits_solved_only_near_their_bounds_change_nothing_on_the_scalar_rows() {
+    let scalar_reactor = |limit_margin: Option<f32>| {
+        let mut config = ReactorConfig::default();
+        for physics in [&mut config.physics, &mut config.foresight_physics] {
+            physics.min_wide_joint_color = usize::MAX;
+            physics.limit_margin = limit_margin;
+        }
+        let library = Library::embedded().unwrap();
+        let selector = Box::new(DefaultSelector::new(1).unwrap());
+        Arc::new(Reactor::new(library, selector, config).unwrap())
+    };
+    let every = scalar_reactor(None);
+    let near = scalar_reactor(Some(recoil::physics::ragdoll::DEFAULT_LIMIT_MARGIN));
     let run = |reactor: Arc<Reactor>| {
         let (mut stage, ids) = busy_stage_on(reactor);
         let mut hashes = Vec::new();
@@ -314,7 +320,7 @@ fn limits_solved_only_near_their_bounds_change_nothing() {
         }
         (hashes, *stage.stats())
     };
-    let (near, stats) = run(reactor());
+    let (near, stats) = run(near);
     let (all, _) = run(every);
     for (f, (a, b)) in near.iter().zip(&all).enumerate() {
         assert_eq!(a, b, "frame {f}");

@@ -196,8 +196,17 @@ pub struct PhysicsConfig {
     /// of it (radians; plus twice what its relative angular velocity turns it in one step):
     /// a limit away from its bound is a row that can only push nothing, and a third of the
     /// joint rows (see [`Ragdoll::update_limits`]; the runtime's worlds call it each step, a
-    /// bare [`World`] solves every limit). None: every limit, every step.
+    /// bare [`World`] solves every limit). None (the default): every limit, every step, so
+    /// that every joint of a ragdoll emits the same rows and the joints fill the SIMD lanes
+    /// (see [`PhysicsConfig::min_wide_joint_color`]); [`DEFAULT_LIMIT_MARGIN`] pays on the
+    /// scalar rows.
     pub limit_margin: Option<f32>,
+    /// The smallest color of joints (joints sharing no body) that rapier solves four at a time
+    /// on its SIMD rows, rather than one joint at a time (rapier's
+    /// `IntegrationParameters::min_wide_joint_color`, a setting of the vendored copy; upstream
+    /// fixes it at 64, which only a world of dozens of simulated ragdolls reaches; any value
+    /// is valid: 0 and 1 put every color there, `usize::MAX` none).
+    pub min_wide_joint_color: usize,
 }
 
 /// Default physics rate, Hz: each step is [`DEFAULT_SOLVER_ITERATIONS`] substeps, so the solver
@@ -236,12 +245,28 @@ pub const DEFAULT_SOLVER_ITERATIONS: usize = 4;
 pub const DEFAULT_IMPACT_SUBSTEPS: usize = 1;
 /// Default [`PhysicsConfig::impact_substeps_s`], s: a ball's contact lasts a few steps.
 pub const DEFAULT_IMPACT_SUBSTEPS_S: f32 = 0.1;
-/// Default [`PhysicsConfig::limit_margin`], radians (34°). Measured side by side with every
-/// limit solved: the same bits in every run compared (`recoil crowd`, 100 actors, 10 s, seeds
-/// 7 and 10; `recoil quality`'s 64 responses; `recoil stress --impacts 300`) and ≈ 10 % less
-/// physics (stress: 11.4 → 10.3 ms per simulated second); at 0.35 rad a crowd run parted from
-/// it after 8.5 s (a joint reached a bound it had not been given).
+/// A [`PhysicsConfig::limit_margin`] for worlds on the scalar joint rows, radians (34°).
+/// Measured there side by side with every limit solved: the same bits in every run compared
+/// (`recoil crowd`, 100 actors, 10 s, seeds 7 and 10; `recoil quality`'s 64 responses;
+/// `recoil stress --impacts 300`) and ≈ 10 % less physics (stress: 11.4 → 10.3 ms per
+/// simulated second); at 0.35 rad a crowd run parted from it after 8.5 s (a joint reached a
+/// bound it had not been given). On the SIMD rows it splits a ragdoll's joints by the limits
+/// in play and leaves lanes empty (see [`DEFAULT_MIN_WIDE_JOINT_COLOR`]).
 pub const DEFAULT_LIMIT_MARGIN: f32 = 0.6;
+/// Default [`PhysicsConfig::min_wide_joint_color`]: every color of two joints or more goes
+/// on the SIMD rows, so a world of one ragdoll (13 joints in four or five colors) solves most
+/// of its joints four at a time. Measured with every limit in play (the default
+/// [`PhysicsConfig::limit_margin`]) against 64 and the limit margin (the bits before):
+/// callgrind, `recoil crowd` 100 actors, 2 s, seed 7, one thread, 13.14 → 11.46 G
+/// instructions (the look-ahead worlds −15 %; 4 joints: −8 %, 1: −10 %); 12 seeds × 10 s on
+/// two threads, alternating, real-time factor mean 1.48 → 1.66, look-aheads 6.1 → 5.0 ms per
+/// actor·s; the same counts within their spread (pops 1897 → 1860, float frames 31 → 27,
+/// headstand frames 5 → 19, 0 explosions); `recoil quality --scenarios 160`, seeds 0 / 1 / 2:
+/// regret p95 7.3 / 7.8 / 7.4 → 6.3 / 7.8 / 9.0 %, direction 86 / 80 / 82 → 86 / 81 / 82 %,
+/// self-penetration p95 3.6 / 2.9 / 4.0 → 3.3 / 2.8 / 4.0 cm; `recoil stress --impacts 300`
+/// the same stability (widest joint gap 1.63 cm, lowest point −3.9 cm). With the limit margin
+/// kept, colors of 4 joints cost 9 % more than the scalar rows.
+pub const DEFAULT_MIN_WIDE_JOINT_COLOR: usize = 2;
 /// Default inner PGS iterations (see [`DEFAULT_SOLVER_ITERATIONS`]).
 pub const DEFAULT_INTERNAL_PGS_ITERATIONS: usize = 3;
 
@@ -259,7 +284,8 @@ impl Default for PhysicsConfig {
             warmstart_joints: false,
             impact_substeps: DEFAULT_IMPACT_SUBSTEPS,
             impact_substeps_s: DEFAULT_IMPACT_SUBSTEPS_S,
-            limit_margin: Some(DEFAULT_LIMIT_MARGIN),
+            limit_margin: None,
+            min_wide_joint_color: DEFAULT_MIN_WIDE_JOINT_COLOR,
         }
     }
 }
@@ -481,6 +507,7 @@ impl PhysicsConfig {
             num_solver_iterations: self.solver_iterations,
             num_internal_pgs_iterations: self.internal_pgs_iterations,
             warmstart_joints: self.warmstart_joints,
+            min_wide_joint_color: self.min_wide_joint_color,
             ..IntegrationParameters::default()
         }
     }
