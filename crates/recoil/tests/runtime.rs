@@ -382,9 +382,9 @@ fn thread_counts_do_not_change_the_bits() {
     assert_eq!(hash_with(1), hash_with(2));
 }
 
-/// A crowd with dozens of simulated ragdolls at once: enough for rapier to solve their servo
-/// joints four at a time (SIMD rows, `vendor/rapier3d/PATCHES.md`), which the three-actor
-/// stages above never reach.
+/// A crowd with dozens of simulated ragdolls at once: rapier's SIMD rows
+/// (`vendor/rapier3d/PATCHES.md`) then pack joints of many ragdolls into each four-joint chunk
+/// and colours of 64 joints and more, which the three-actor stages above never build.
 #[test]
 fn a_crowd_on_the_simd_servo_rows_gives_the_same_bits_on_one_and_two_threads() {
     use recoil::training::crowd::{CrowdConfig, crowd};
@@ -404,8 +404,7 @@ fn a_crowd_on_the_simd_servo_rows_gives_the_same_bits_on_one_and_two_threads() {
     };
     let (one, two) = (run(1), run(2));
     assert_eq!(one.pose_hash, two.pose_hash);
-    // Most of the crowd reacting for most of the run (some 30 simulated ragdolls' joints fill
-    // rapier's 64-joint colours).
+    // Most of the crowd reacting for most of the run (some 30 simulated ragdolls at once).
     assert!(
         one.reacting_share > 0.6,
         "reacting share {}",
