@@ -19,12 +19,35 @@ fn responder() -> &'static Responder {
     R.get_or_init(|| Responder::labeller(Library::embedded().unwrap()).unwrap())
 }
 
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("recoil-learning-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    let _ = std::fs::remove_file(&p);
-    p
+/// One test's scratch folder under the system temp folder, removed when the test ends (passed
+/// or failed), so repeated runs leave nothing behind.
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(test: &str) -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("recoil-learning-{}-{test}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Scratch(dir)
+    }
+
+    fn file(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// The reference run's bytes written to a file of this folder.
+    fn reference(&self) -> PathBuf {
+        let p = self.file("reference.jsonl");
+        std::fs::write(&p, reference()).unwrap();
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 fn options(count: u64, shard: Shard) -> GenerateOptions {
@@ -37,14 +60,14 @@ fn options(count: u64, shard: Shard) -> GenerateOptions {
     }
 }
 
-/// The 6-scenario reference run, made once.
-fn reference() -> &'static (PathBuf, Vec<u8>) {
-    static R: OnceLock<(PathBuf, Vec<u8>)> = OnceLock::new();
+/// The 6-scenario reference run's bytes, made once.
+fn reference() -> &'static [u8] {
+    static R: OnceLock<Vec<u8>> = OnceLock::new();
     R.get_or_init(|| {
-        let p = temp("reference.jsonl");
+        let scratch = Scratch::new("reference");
+        let p = scratch.file("reference.jsonl");
         generate(responder(), &options(6, Shard::ALL), &p, &|_, _| {}).unwrap();
-        let bytes = std::fs::read(&p).unwrap();
-        (p, bytes)
+        std::fs::read(&p).unwrap()
     })
 }
 
@@ -82,15 +105,16 @@ fn scenario_sampling_is_a_pure_function_of_seed_and_index() {
 
 #[test]
 fn generation_is_deterministic_and_rows_hold_features_and_every_entry() {
-    let (path, bytes) = reference();
-    let again = temp("again.jsonl");
+    let scratch = Scratch::new("determinism");
+    let (path, bytes) = (scratch.reference(), reference());
+    let again = scratch.file("again.jsonl");
     generate(responder(), &options(6, Shard::ALL), &again, &|_, _| {}).unwrap();
     assert_eq!(
         &std::fs::read(&again).unwrap(),
         bytes,
         "same arguments, same bytes"
     );
-    let d = Dataset::load(path).unwrap();
+    let d = Dataset::load(&path).unwrap();
     assert_eq!(d.rows.len(), 6);
     let entries = responder().library().entries.len();
     let layout = FeatureLayout::default();
@@ -108,17 +132,18 @@ fn generation_is_deterministic_and_rows_hold_features_and_every_entry() {
     }
     // A second run onto the same file refuses without --resume.
     assert!(matches!(
-        generate(responder(), &options(6, Shard::ALL), path, &|_, _| {}),
+        generate(responder(), &options(6, Shard::ALL), &path, &|_, _| {}),
         Err(DatasetError::Exists { .. })
     ));
 }
 
 #[test]
 fn a_killed_run_resumes_to_the_same_bytes() {
-    let (_, bytes) = reference();
-    let p = temp("killed.jsonl");
+    let bytes = reference();
+    let scratch = Scratch::new("killed");
+    let p = scratch.file("killed.jsonl");
     // What a kill leaves: the header, some rows out of order, a torn last line.
-    let text = String::from_utf8(bytes.clone()).unwrap();
+    let text = String::from_utf8(bytes.to_vec()).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     let torn = &lines[2][..lines[2].len() / 2];
     std::fs::write(
@@ -142,9 +167,9 @@ fn a_killed_run_resumes_to_the_same_bytes() {
 
 #[test]
 fn shards_merge_into_the_whole_run_and_overlaps_are_refused() {
-    let (path, _) = reference();
-    let whole = Dataset::load(path).unwrap();
-    let (a, b) = (temp("shard0.jsonl"), temp("shard1.jsonl"));
+    let scratch = Scratch::new("shards");
+    let whole = Dataset::load(&scratch.reference()).unwrap();
+    let (a, b) = (scratch.file("shard0.jsonl"), scratch.file("shard1.jsonl"));
     generate(
         responder(),
         &options(6, Shard { index: 0, of: 2 }),
@@ -171,7 +196,7 @@ fn shards_merge_into_the_whole_run_and_overlaps_are_refused() {
         generate(
             responder(),
             &options(6, Shard { index: 2, of: 2 }),
-            &temp("bad.jsonl"),
+            &scratch.file("bad.jsonl"),
             &|_, _| {}
         ),
         Err(DatasetError::BadShard { .. })
@@ -180,7 +205,7 @@ fn shards_merge_into_the_whole_run_and_overlaps_are_refused() {
         generate(
             responder(),
             &options(u64::MAX, Shard::ALL),
-            &temp("huge.jsonl"),
+            &scratch.file("huge.jsonl"),
             &|_, _| {}
         ),
         Err(DatasetError::BadCount(_))
@@ -190,9 +215,10 @@ fn shards_merge_into_the_whole_run_and_overlaps_are_refused() {
 
 #[test]
 fn bad_dataset_files_are_typed_errors() {
-    let (_, bytes) = reference();
-    let text = String::from_utf8(bytes.clone()).unwrap();
-    let p = temp("bad.jsonl");
+    let bytes = reference();
+    let text = String::from_utf8(bytes.to_vec()).unwrap();
+    let scratch = Scratch::new("bad-files");
+    let p = scratch.file("bad.jsonl");
     std::fs::write(&p, "").unwrap();
     assert!(matches!(Dataset::load(&p), Err(DatasetError::Empty { .. })));
     // An edited row in the middle fails its checksum.
@@ -210,7 +236,7 @@ fn bad_dataset_files_are_typed_errors() {
         Err(DatasetError::Corrupt { .. })
     ));
     // Another format version.
-    let mut d = Dataset::load(&reference().0).unwrap();
+    let mut d = Dataset::load(&scratch.reference()).unwrap();
     d.header.version = 99;
     d.save(&p).unwrap();
     assert!(matches!(
@@ -220,7 +246,7 @@ fn bad_dataset_files_are_typed_errors() {
     std::fs::write(&p, b"\x00\x01binary").unwrap();
     assert!(Dataset::load(&p).is_err());
     assert!(matches!(
-        Dataset::load(&temp("missing.jsonl")),
+        Dataset::load(&scratch.file("missing.jsonl")),
         Err(DatasetError::Io { .. })
     ));
 }
