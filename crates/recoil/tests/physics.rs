@@ -651,3 +651,84 @@ fn servos_move_a_ragdoll_alike_on_the_scalar_and_the_simd_rows() {
         }
     }
 }
+
+/// A look-ahead's world gives its one ragdoll collision groups that let exactly the pairs
+/// `self_collides` names touch (and every body the ground and the strikers), so rapier drops the
+/// other pairs before the contact filter. A ragdoll thrown spinning onto the floor, folding onto
+/// itself, moves bit for bit as with the contact filter alone.
+#[test]
+fn isolated_self_contacts_move_a_ragdoll_as_the_contact_filter_does() {
+    use recoil::character::BODY_COUNT;
+    use recoil::motion::{BodyVelocity, forward_kinematics};
+    use recoil::physics::ragdoll::{
+        Owner, RagdollHooks, empty_state, insert_ground, insert_ragdoll, self_collides, step_state,
+    };
+    let lib = library();
+    let c = &lib.character;
+    let config = PhysicsConfig::default();
+    let run = |isolate: bool| {
+        let mut state = empty_state();
+        insert_ground(&mut state, &config);
+        let pose = lib.base_motions[0].clip.sample(0.0);
+        let ragdoll = insert_ragdoll(&mut state, c, &pose, &config, 0);
+        let spin = BodyVelocity {
+            linear: glam::Vec3::new(1.5, 1.0, -0.5),
+            angular: glam::Vec3::new(4.0, 6.0, 2.0),
+        };
+        ragdoll.make_dynamic(
+            &mut state,
+            &forward_kinematics(c, &pose),
+            &[spin; BODY_COUNT],
+        );
+        if isolate {
+            ragdoll.isolate_self_contacts(&mut state);
+            for a in Body::ALL {
+                for b in Body::ALL.into_iter().filter(|&b| b != a) {
+                    let groups =
+                        |x: Body| state.colliders[ragdoll.colliders[x.index()]].collision_groups();
+                    assert_eq!(
+                        groups(a).test(groups(b)),
+                        self_collides(a, b),
+                        "{a:?} {b:?}"
+                    );
+                }
+            }
+        }
+        let hooks = RagdollHooks {
+            max_ball_press: f32::INFINITY,
+        };
+        let params = config.integration_parameters();
+        let mut pipeline = rapier3d::prelude::PhysicsPipeline::new();
+        let mut self_contacts = 0;
+        for _ in 0..120 {
+            step_state(&mut pipeline, &params, &hooks, config.gravity, &mut state);
+            self_contacts += state
+                .narrow_phase
+                .contact_pairs()
+                .filter(|p| {
+                    let owner = |h: rapier3d::prelude::ColliderHandle| {
+                        Owner::from_user_data(state.colliders[h].user_data)
+                    };
+                    p.has_any_active_contact()
+                        && matches!(owner(p.collider1), Owner::Ragdoll { .. })
+                        && matches!(owner(p.collider2), Owner::Ragdoll { .. })
+                })
+                .count();
+        }
+        let bits: Vec<u32> = ragdoll
+            .transforms(&state)
+            .iter()
+            .flat_map(|t| {
+                t.position
+                    .to_array()
+                    .into_iter()
+                    .chain(t.rotation.to_array())
+            })
+            .map(f32::to_bits)
+            .collect();
+        (bits, self_contacts)
+    };
+    let (filtered, isolated) = (run(false), run(true));
+    assert!(filtered.1 > 0, "the ragdoll touched itself");
+    assert_eq!(filtered, isolated);
+}

@@ -23,6 +23,10 @@ pub const GROUP_RAGDOLL: Group = Group::GROUP_1;
 pub const GROUP_GROUND: Group = Group::GROUP_2;
 /// Collision group of projectiles and opponents' fists.
 pub const GROUP_STRIKER: Group = Group::GROUP_3;
+/// The first of the [`BODY_COUNT`] collision groups that [`Ragdoll::isolate_self_contacts`]
+/// gives one body each (`1 << (FIRST_BODY_GROUP_BIT + body index)`).
+const FIRST_BODY_GROUP_BIT: usize = 3;
+const _: () = assert!(FIRST_BODY_GROUP_BIT + BODY_COUNT <= 32);
 
 /// Who a collider belongs to, as stored in its `user_data` (so contact pairs and casts can be
 /// traced back to an actor's body or a thrown ball).
@@ -726,6 +730,24 @@ impl Ragdoll {
                 t.rotation
             };
             body.set_next_kinematic_position(pose3(t.position, rotation));
+        }
+    }
+
+    /// For a world holding no other ragdoll (a look-ahead's): collision groups under which
+    /// its bodies touch each other only as [`self_collides`] says, and the ground and strikers
+    /// as before. Rapier then drops every other pair of its bodies on two mask tests instead
+    /// of a walk over their joints and a call of the contact filter; the filter drops the
+    /// same pairs (a simulated ragdoll's), so the contacts and the bits are the same.
+    pub fn isolate_self_contacts(&self, state: &mut WorldState) {
+        let bit = |b: Body| Group::from_bits_retain(1 << (FIRST_BODY_GROUP_BIT + b.index()));
+        for a in Body::ALL {
+            let touches = Body::ALL
+                .into_iter()
+                .filter(|&b| self_collides(a, b))
+                .fold(GROUP_GROUND | GROUP_STRIKER, |g, b| g | bit(b));
+            state.colliders[self.colliders[a.index()]].set_collision_groups(
+                InteractionGroups::new(GROUP_RAGDOLL | bit(a), touches, InteractionTestMode::And),
+            );
         }
     }
 

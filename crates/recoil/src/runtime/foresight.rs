@@ -97,6 +97,11 @@ impl Foresight {
         reactor
             .pass1_controller()
             .drive(&mut state, &ragdoll, held, None);
+        // Alone in its world (no striking character's copy), the ragdoll's own pairs that the
+        // contact filter drops are dropped on collision groups instead: cheaper, same bits.
+        if !matches!(striker, StrikerCopy::Actor(_)) {
+            ragdoll.isolate_self_contacts(&mut state);
+        }
         let striker = match striker {
             StrikerCopy::None => None,
             StrikerCopy::Ball {
