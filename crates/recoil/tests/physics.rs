@@ -682,10 +682,9 @@ fn isolated_self_contacts_move_a_ragdoll_as_the_contact_filter_does() {
         );
         if isolate {
             ragdoll.isolate_self_contacts(&mut state);
+            let groups = |x: Body| state.colliders[ragdoll.colliders[x.index()]].collision_groups();
             for a in Body::ALL {
                 for b in Body::ALL.into_iter().filter(|&b| b != a) {
-                    let groups =
-                        |x: Body| state.colliders[ragdoll.colliders[x.index()]].collision_groups();
                     assert_eq!(
                         groups(a).test(groups(b)),
                         self_collides(a, b),

@@ -23,6 +23,9 @@ pub const GROUP_RAGDOLL: Group = Group::GROUP_1;
 pub const GROUP_GROUND: Group = Group::GROUP_2;
 /// Collision group of projectiles and opponents' fists.
 pub const GROUP_STRIKER: Group = Group::GROUP_3;
+/// What a ragdoll's bodies touch besides other ragdolls' (and, under
+/// [`Ragdoll::isolate_self_contacts`], their own).
+const RAGDOLL_TOUCHES: Group = GROUP_GROUND.union(GROUP_STRIKER);
 /// The first of the [`BODY_COUNT`] collision groups that [`Ragdoll::isolate_self_contacts`]
 /// gives one body each (`1 << (FIRST_BODY_GROUP_BIT + body index)`).
 const FIRST_BODY_GROUP_BIT: usize = 3;
@@ -744,7 +747,7 @@ impl Ragdoll {
             let touches = Body::ALL
                 .into_iter()
                 .filter(|&b| self_collides(a, b))
-                .fold(GROUP_GROUND | GROUP_STRIKER, |g, b| g | bit(b));
+                .fold(RAGDOLL_TOUCHES, |g, b| g | bit(b));
             state.colliders[self.colliders[a.index()]].set_collision_groups(
                 InteractionGroups::new(GROUP_RAGDOLL | bit(a), touches, InteractionTestMode::And),
             );
@@ -804,7 +807,7 @@ pub fn insert_ragdoll(
     let transforms = forward_kinematics(character, pose);
     let groups = InteractionGroups::new(
         GROUP_RAGDOLL,
-        GROUP_GROUND | GROUP_STRIKER | GROUP_RAGDOLL,
+        RAGDOLL_TOUCHES | GROUP_RAGDOLL,
         InteractionTestMode::And,
     );
     let mut bodies = [RigidBodyHandle::invalid(); BODY_COUNT];
