@@ -384,7 +384,8 @@ fn thread_counts_do_not_change_the_bits() {
 
 /// A crowd with dozens of simulated ragdolls at once: rapier's SIMD rows
 /// (`vendor/rapier3d/PATCHES.md`) then pack joints of many ragdolls into each four-joint chunk
-/// and colours of 64 joints and more, which the three-actor stages above never build.
+/// and colours of 64 joints and more, which the three-actor stages above never build. Dozens
+/// of look-aheads run at once too, ahead of their pace on an idle core or not.
 #[test]
 fn a_crowd_on_the_simd_servo_rows_gives_the_same_bits_on_one_and_two_threads() {
     use recoil::training::crowd::{CrowdConfig, crowd};
@@ -404,6 +405,19 @@ fn a_crowd_on_the_simd_servo_rows_gives_the_same_bits_on_one_and_two_threads() {
     };
     let (one, two) = (run(1), run(2));
     assert_eq!(one.pose_hash, two.pose_hash);
+    // Look-aheads kept to their pace (no work ahead on the idle core): the same bits again.
+    let paced_only = {
+        let mut settings = reactor().config.clone();
+        settings.foresight_work_ahead = false;
+        let selector = Box::new(recoil::runtime::DefaultSelector::new(1).unwrap());
+        let r = Arc::new(Reactor::new(reactor().library.clone(), selector, settings).unwrap());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| crowd(r, &config, &|| {})).unwrap()
+    };
+    assert_eq!(paced_only.pose_hash, two.pose_hash);
     // Most of the crowd reacting for most of the run (some 30 simulated ragdolls at once).
     assert!(
         one.reacting_share > 0.6,
@@ -1240,4 +1254,49 @@ fn a_failed_decision_on_a_lying_body_gets_up_the_way_it_lies() {
         );
     }
     assert!(falls >= 4, "{falls} falls");
+}
+
+/// A look-ahead computes the same track however its steps are spread over live steps: one
+/// paced share per live step (done by the decision), single steps ahead of that pace (what an
+/// idle core runs), or all at once.
+#[test]
+fn a_look_ahead_is_done_by_its_decision_and_the_same_however_its_steps_are_spread() {
+    use recoil::motion::{BodyVelocity, forward_kinematics};
+    use recoil::runtime::foresight::{Foresight, StrikerCopy};
+    let r = reactor();
+    let c = &r.library.character;
+    let pose = r
+        .clip(recoil::runtime::MotionRef::Base(0))
+        .sample_frame(10.0);
+    let transforms = forward_kinematics(c, &pose);
+    let still = BodyVelocity {
+        linear: Vec3::ZERO,
+        angular: Vec3::ZERO,
+    };
+    let mut velocities = [still; recoil::BODY_COUNT];
+    velocities[Body::Chest.index()].linear = Vec3::new(0.0, 0.0, -3.0);
+    let ball = StrikerCopy::Ball {
+        position: transforms[Body::Chest.index()].position + Vec3::new(0.0, 0.0, 0.3),
+        velocity: Vec3::new(0.0, 0.0, -9.0),
+        mass: 6.0,
+        radius: 0.11,
+    };
+    let fresh = || Foresight::new(&r, &transforms, &velocities, &pose, ball);
+    let mut at_once = fresh();
+    at_once.finish(&r);
+    let mut paced = fresh();
+    for _ in 0..r.decision_steps() {
+        assert!(!paced.is_done());
+        paced.advance_paced(&r);
+    }
+    assert!(paced.is_done(), "not done by the decision");
+    let mut ahead = fresh();
+    for k in 0..r.decision_steps() {
+        ahead.advance_paced(&r);
+        ahead.advance(&r, k % 3);
+    }
+    assert!(ahead.is_done());
+    assert!(at_once.track.frames.len() > 30);
+    assert_eq!(paced.track.frames, at_once.track.frames);
+    assert_eq!(ahead.track.frames, at_once.track.frames);
 }

@@ -1,8 +1,11 @@
 //! The look-ahead simulation of one hit (the paper's "rewind", run ahead instead of rewound):
 //! a private world holding a copy of the actor's bodies (positions and velocities just after
 //! the contact), the ground, and a copy of what hit it (a ball, or the striking actor replaying
-//! its motion), simulated with the pass-1 servos. It runs a few private steps per live step, so
-//! by the decision instant it has covered the whole fs search span without one long stall.
+//! its motion), simulated with the pass-1 servos. Each live step runs its share of the private
+//! steps (what is left, spread over the live steps left before the decision), so by the
+//! decision instant it has covered the whole fs search span without one long stall; a core
+//! left idle beside the live step runs steps ahead of that pace. When a step runs never
+//! changes what it computes.
 
 use crate::character::{BODY_COUNT, Character};
 use crate::motion::{BodyTransform, BodyVelocity, Pose, forward_kinematics};
@@ -46,6 +49,8 @@ pub struct Foresight {
     pub track: Track,
     steps: u32,
     total_steps: u32,
+    /// Live physics steps left before the decision that reads this track.
+    live_steps_left: u32,
 }
 
 impl Clone for Foresight {
@@ -62,6 +67,7 @@ impl Clone for Foresight {
             track: self.track.clone(),
             steps: self.steps,
             total_steps: self.total_steps,
+            live_steps_left: self.live_steps_left,
         }
     }
 }
@@ -72,6 +78,7 @@ impl std::fmt::Debug for Foresight {
             .field("frames", &self.track.frames.len())
             .field("steps", &self.steps)
             .field("total_steps", &self.total_steps)
+            .field("live_steps_left", &self.live_steps_left)
             .finish()
     }
 }
@@ -148,12 +155,26 @@ impl Foresight {
             track,
             steps: 0,
             total_steps,
+            live_steps_left: reactor.decision_steps(),
         }
     }
 
     /// True once the track covers the whole search span.
     pub fn is_done(&self) -> bool {
         self.steps >= self.total_steps
+    }
+
+    /// Live physics steps left before the decision (0: it is due).
+    pub fn live_steps_left(&self) -> u32 {
+        self.live_steps_left
+    }
+
+    /// One live step's share of the look-ahead: the private steps left, spread evenly over
+    /// the live steps left before the decision (all of them at the last).
+    pub fn advance_paced(&mut self, reactor: &Reactor) {
+        let left = self.total_steps.saturating_sub(self.steps);
+        self.advance(reactor, left.div_ceil(self.live_steps_left.max(1)));
+        self.live_steps_left = self.live_steps_left.saturating_sub(1);
     }
 
     /// Runs at most `steps` more private steps.

@@ -110,9 +110,11 @@ pub struct ReactorConfig {
     /// A ball pressed into the floor this deep or more is not pushed by a character playing
     /// motion, m ([`crate::physics::ragdoll::RagdollHooks`]). See [`DEFAULT_MAX_BALL_PRESS`].
     pub max_ball_press: f32,
-    /// Private look-ahead steps run per live physics step after a contact: enough that the
-    /// whole search span (≈ 1.13 s) is simulated before the decision (0.2 s).
-    pub foresight_steps_per_step: u32,
+    /// Let a core that waits beside the live physics step run look-ahead steps ahead of their
+    /// pace ([`crate::runtime::Foresight::advance_paced`]), earliest decision first. The
+    /// results are the same either way; off, the look-aheads take only their share of each
+    /// live step and leave the other cores to the game.
+    pub foresight_work_ahead: bool,
     /// Physics of the look-ahead worlds (default: the stage's; see
     /// [`DEFAULT_FORESIGHT_RATE_HZ`]).
     pub foresight_physics: PhysicsConfig,
@@ -270,9 +272,6 @@ pub const DEFAULT_MIN_HIT_SPEED: f32 = 2.0;
 /// too slow to hit at all (walkers walking through resting balls) had 0 explosions, pops 2129,
 /// floats 86, but the overlap shows wherever balls lie.
 pub const DEFAULT_MAX_BALL_PRESS: f32 = 0.01;
-/// Default look-ahead steps per live step: the 1.17 s look-ahead (0.8 s of search span and an
-/// 11-frame window) in 24 live steps (0.19 s at 120 Hz), before the decision at 0.2 s.
-pub const DEFAULT_FORESIGHT_STEPS_PER_STEP: u32 = 6;
 /// Default look-ahead physics rate, Hz: the stage's (the look-ahead predicts the live world).
 /// Measured when the stage ran 240 Hz × 2 substeps × 4 iterations (`recoil bench`'s 50 walk
 /// impacts): look-aheads at 120 Hz × 2 × 4 made the crowd ≈ 20 % faster but the optimised
@@ -388,12 +387,7 @@ impl ReactorConfig {
         check_range("hit_impulse_ns", self.hit_impulse_ns, &HIT_IMPULSE_RANGE_NS)?;
         check_range("rehit_cooldown_s", self.rehit_cooldown_s, seconds)?;
         check_range("min_hit_speed", self.min_hit_speed, &MIN_HIT_SPEED_RANGE)?;
-        check_range("max_ball_press", self.max_ball_press, &SETTING_LENGTH_RANGE)?;
-        check_count(
-            "foresight_steps_per_step",
-            self.foresight_steps_per_step as usize,
-            &SETTING_COUNT_RANGE,
-        )
+        check_range("max_ball_press", self.max_ball_press, &SETTING_LENGTH_RANGE)
     }
 }
 
@@ -446,7 +440,7 @@ impl Default for ReactorConfig {
             rehit_cooldown_s: DEFAULT_REHIT_COOLDOWN_S,
             min_hit_speed: DEFAULT_MIN_HIT_SPEED,
             max_ball_press: DEFAULT_MAX_BALL_PRESS,
-            foresight_steps_per_step: DEFAULT_FORESIGHT_STEPS_PER_STEP,
+            foresight_work_ahead: true,
             foresight_physics: PhysicsConfig {
                 rate_hz: DEFAULT_FORESIGHT_RATE_HZ,
                 ..PhysicsConfig::default()
@@ -741,6 +735,13 @@ impl Reactor {
     /// The lookahead servos.
     pub fn lookahead_controller(&self) -> &Controller {
         &self.lookahead
+    }
+
+    /// Live physics steps from a contact to its decision: the decision is due after the step
+    /// that ends within half a step of [`ReactorConfig::decision_s`] after the contact.
+    pub fn decision_steps(&self) -> u32 {
+        let dt = 1.0 / self.config.physics.rate_hz;
+        ((self.config.decision_s / dt - 0.5).ceil() as u32).max(1)
     }
 
     /// The simulation frames after contact searched for fs.

@@ -26,6 +26,7 @@ use rapier3d::prelude::{ColliderHandle, IntegrationParameters, PhysicsPipeline};
 use serde::Serialize;
 use std::ops::RangeInclusive;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// Where a new actor stands and what it plays.
@@ -633,6 +634,7 @@ impl Stage {
             max_ball_press: r.config.max_ball_press,
         };
         let end = now + dt as f64;
+        let live_done = AtomicBool::new(false);
         let mut live = || {
             for a in actors.iter_mut() {
                 a.before_step(&r, state, now, dt, events);
@@ -646,12 +648,15 @@ impl Stage {
                     due.push(i);
                 }
             }
+            live_done.store(true, Ordering::Release);
             live_s
         };
         let (live_s, foresight_s) = if running == 0 {
             (live(), 0.0)
         } else {
-            rayon::join(live, || advance_foresights(&r, &mut self.running, running))
+            rayon::join(live, || {
+                advance_foresights(&r, &mut self.running, running, &live_done)
+            })
         };
         for (a, f) in self.actors.iter_mut().zip(self.running.drain(..)) {
             a.foresight = f;
@@ -1015,28 +1020,46 @@ fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
     }
 }
 
-/// Every running look-ahead simulation (`running` of them) takes its few private steps. They
-/// are independent of one another and of the live world, so they run in parallel (rayon) —
-/// with the live world's step and with each other — with the same results on any number of
-/// threads. Returns the wall time they took, summed over threads, s.
+/// Every running look-ahead simulation (`running` of them) takes its share of this live step
+/// ([`Foresight::advance_paced`]); then, while the live step still runs (`live_done` unset)
+/// and [`crate::runtime::ReactorConfig::foresight_work_ahead`] allows, look-aheads run single
+/// steps ahead of their pace, the one whose decision comes first each time. They are
+/// independent of one another and of the live world, and when a step runs never changes what
+/// it computes, so they run in parallel (rayon) — with the live world's step and with each
+/// other — with the same results on any number of threads. Returns the wall time they took,
+/// summed over threads, s.
 fn advance_foresights(
     r: &Reactor,
     foresights: &mut [Option<Box<Foresight>>],
     running: usize,
+    live_done: &AtomicBool,
 ) -> f64 {
     use rayon::prelude::*;
-    let steps = r.config.foresight_steps_per_step;
     let advance = |f: &mut Option<Box<Foresight>>| match f {
         Some(f) if !f.is_done() => {
             let t = Instant::now();
-            f.advance(r, steps);
+            f.advance_paced(r);
             t.elapsed().as_secs_f64()
         }
         _ => 0.0,
     };
-    if running > 1 {
+    let paced: f64 = if running > 1 {
         foresights.par_iter_mut().map(advance).sum()
     } else {
         foresights.iter_mut().map(advance).sum()
+    };
+    if !r.config.foresight_work_ahead {
+        return paced;
     }
+    let t = Instant::now();
+    while !live_done.load(Ordering::Acquire) {
+        let next = foresights
+            .iter_mut()
+            .flatten()
+            .filter(|f| !f.is_done())
+            .min_by_key(|f| f.live_steps_left());
+        let Some(f) = next else { break };
+        f.advance(r, 1);
+    }
+    paced + t.elapsed().as_secs_f64()
 }
