@@ -111,7 +111,7 @@ pub struct ReactorConfig {
     /// motion, m ([`crate::physics::ragdoll::RagdollHooks`]). See [`DEFAULT_MAX_BALL_PRESS`].
     pub max_ball_press: f32,
     /// Let a core that waits beside the live physics step run look-ahead steps ahead of their
-    /// pace ([`crate::runtime::Foresight::advance_paced`]), earliest decision first. The
+    /// pace ([`crate::runtime::foresight::Foresight::advance_paced`]), earliest decision first. The
     /// results are the same either way; off, the look-aheads take only their share of each
     /// live step and leave the other cores to the game.
     pub foresight_work_ahead: bool,
