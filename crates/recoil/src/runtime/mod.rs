@@ -22,7 +22,8 @@
 //! Threads: while look-aheads run (the 0.2 s after each hit), a physics step runs the live
 //! world beside them, and them beside each other, on rayon's pool — the one `step` is called
 //! in (`ThreadPool::install`), else the global one; due decisions run in parallel too. A core
-//! that would wait for the live world runs look-ahead steps ahead of their pace
+//! that would wait for the live world, or for the decisions and hits after it, runs
+//! look-ahead steps ahead of their pace
 //! ([`ReactorConfig::foresight_work_ahead`]; off, it is left to the game). With no look-ahead
 //! running a step stays on the calling thread.
 //!

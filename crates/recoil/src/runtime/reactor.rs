@@ -110,10 +110,11 @@ pub struct ReactorConfig {
     /// A ball pressed into the floor this deep or more is not pushed by a character playing
     /// motion, m ([`crate::physics::ragdoll::RagdollHooks`]). See [`DEFAULT_MAX_BALL_PRESS`].
     pub max_ball_press: f32,
-    /// Let a core that waits beside the live physics step run look-ahead steps ahead of their
-    /// pace ([`crate::runtime::foresight::Foresight::advance_paced`]), earliest decision first. The
-    /// results are the same either way; off, the look-aheads take only their share of each
-    /// live step and leave the other cores to the game.
+    /// Let a core that would wait for the live physics step, or for the step's bookkeeping
+    /// after it (decisions, contacts, hits), run look-ahead steps ahead of their pace
+    /// ([`crate::runtime::foresight::Foresight::advance_paced`]), earliest decision first.
+    /// The results are the same either way; off, the look-aheads take only their share of
+    /// each live step and leave the other cores to the game.
     pub foresight_work_ahead: bool,
     /// Physics of the look-ahead worlds (default: the stage's; see
     /// [`DEFAULT_FORESIGHT_RATE_HZ`]).

@@ -658,17 +658,49 @@ impl Stage {
                 advance_foresights(&r, &mut self.running, running, &live_done)
             })
         };
-        for (a, f) in self.actors.iter_mut().zip(self.running.drain(..)) {
-            a.foresight = f;
-        }
         self.timings.live_physics_s += live_s;
         self.timings.foresight_s += foresight_s;
         self.time = end;
         self.stats.steps += 1;
+        // The due decisions take their look-aheads back (done by now). The step's bookkeeping
+        // (decisions, contacts, hits, balls) then runs beside the other look-aheads' steps
+        // ahead of their pace, as the live step did.
+        for &i in &self.due {
+            self.actors[i].foresight = self.running[i].take();
+        }
+        let mut running = std::mem::take(&mut self.running);
+        let ahead = r.config.foresight_work_ahead && running.iter().flatten().any(|f| !f.is_done());
+        if ahead {
+            let done = AtomicBool::new(false);
+            let ((), ahead_s) = rayon::join(
+                || {
+                    self.after_live_step(end, cooldown);
+                    done.store(true, Ordering::Release);
+                },
+                || work_ahead(&r, &mut running, &done),
+            );
+            self.timings.foresight_s += ahead_s;
+        } else {
+            self.after_live_step(end, cooldown);
+        }
+        // Back to their actors; the look-ahead of an actor hit again meanwhile is dropped (its
+        // new one starts next step).
+        for (a, f) in self.actors.iter_mut().zip(running.drain(..)) {
+            if a.pending.is_none() && f.is_some() {
+                a.foresight = f;
+            }
+        }
+        self.running = running;
+        self.count(events_before);
+    }
+
+    /// What follows the live physics step at stage time `end`: the due decisions, the hits of
+    /// the step, and balls past their lifetime or off the world removed.
+    fn after_live_step(&mut self, end: f64, cooldown: f64) {
         self.decide(end);
         self.scan_contacts(end, cooldown);
         self.apply_hits(end, cooldown);
-        let lifetime = r.config.ball_lifetime_s as f64;
+        let lifetime = self.reactor.config.ball_lifetime_s as f64;
         let state = &mut self.state;
         let mut removed = 0;
         self.balls.retain(|b| {
@@ -681,7 +713,6 @@ impl Stage {
             keep
         });
         self.stats.balls_removed += removed;
-        self.count(events_before);
     }
 
     /// The decisions due this step (in parallel when several are due, as above).
@@ -1022,8 +1053,8 @@ fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
 
 /// Every running look-ahead simulation (`running` of them) takes its share of this live step
 /// ([`Foresight::advance_paced`]); then, while the live step still runs (`live_done` unset)
-/// and [`crate::runtime::ReactorConfig::foresight_work_ahead`] allows, look-aheads run single
-/// steps ahead of their pace, the one whose decision comes first each time. They are
+/// and [`crate::runtime::ReactorConfig::foresight_work_ahead`] allows, they work ahead
+/// ([`work_ahead`]). They are
 /// independent of one another and of the live world, and when a step runs never changes what
 /// it computes, so they run in parallel (rayon) — with the live world's step and with each
 /// other — with the same results on any number of threads. Returns the wall time they took,
@@ -1051,8 +1082,14 @@ fn advance_foresights(
     if !r.config.foresight_work_ahead {
         return paced;
     }
+    paced + work_ahead(r, foresights, live_done)
+}
+
+/// Until `done` is set, look-aheads run single steps ahead of their pace, the one whose
+/// decision comes first each time. Returns the wall time it took, s.
+fn work_ahead(r: &Reactor, foresights: &mut [Option<Box<Foresight>>], done: &AtomicBool) -> f64 {
     let t = Instant::now();
-    while !live_done.load(Ordering::Acquire) {
+    while !done.load(Ordering::Acquire) {
         let next = foresights
             .iter_mut()
             .flatten()
@@ -1061,5 +1098,5 @@ fn advance_foresights(
         let Some(f) = next else { break };
         f.advance(r, 1);
     }
-    paced + t.elapsed().as_secs_f64()
+    t.elapsed().as_secs_f64()
 }
