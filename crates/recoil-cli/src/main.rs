@@ -317,6 +317,12 @@ enum Command {
         /// results are the same for any number.
         #[arg(long)]
         threads: Option<usize>,
+        /// Run a second crowd side by side with one reactor setting changed, e.g.
+        /// `foresight_work_ahead=false` or `physics.solver_iterations=3` (a path into the
+        /// reactor's settings, a JSON value): both get the same hits and step in turns each
+        /// frame, so their time ratio holds on a machine whose speed drifts.
+        #[arg(long, value_name = "SETTING=VALUE")]
+        against: Option<String>,
         /// Machine-readable output.
         #[arg(long)]
         json: bool,
@@ -700,6 +706,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             hit_rate,
             threads,
+            against,
             json,
         } => runtime::cmd_crowd(
             &library,
@@ -711,6 +718,7 @@ fn run(cli: Cli) -> Result<()> {
                 ..Default::default()
             },
             threads,
+            against.as_deref(),
             json,
         ),
         Command::Render {

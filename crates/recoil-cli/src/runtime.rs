@@ -2,8 +2,8 @@
 
 use anyhow::{Result, bail};
 use recoil::Library;
-use recoil::runtime::Reactor;
-use recoil::training::crowd::{CrowdConfig, crowd};
+use recoil::runtime::{DefaultSelector, Reactor};
+use recoil::training::crowd::{CrowdConfig, crowd, crowd_side_by_side};
 use std::sync::Arc;
 
 /// Most actors `recoil crowd` accepts (the stage's own cap may be lower).
@@ -13,6 +13,7 @@ pub fn cmd_crowd(
     library: &Library,
     config: &CrowdConfig,
     threads: Option<usize>,
+    against: Option<&str>,
     json: bool,
 ) -> Result<()> {
     if config.actors == 0 || config.actors > MAX_CROWD {
@@ -37,6 +38,18 @@ pub fn cmd_crowd(
         bail!("--threads {threads} is out of range (1 to 256)");
     }
     let reactor = Arc::new(Reactor::with_default_model(library.clone())?);
+    let other = match against {
+        None => None,
+        Some(setting) => {
+            let Some((key, value)) = setting.split_once('=') else {
+                bail!("--against {setting}: expected SETTING=VALUE");
+            };
+            let config = reactor.config.with_setting(key.trim(), value.trim())?;
+            let selector = Box::new(DefaultSelector::new(1)?);
+            let other = Reactor::new(library.clone(), selector, config)?;
+            Some((key.trim(), value.trim(), Arc::new(other)))
+        }
+    };
     let frames = (config.seconds * config.frame_hz).round() as u64;
     let bar = if json {
         indicatif::ProgressBar::hidden()
@@ -48,13 +61,38 @@ pub fn cmd_crowd(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
-    let report = pool.install(|| crowd(reactor, config, &|| bar.inc(1)))?;
+    let progress = || bar.inc(1);
+    let (report, side) = match &other {
+        None => (pool.install(|| crowd(reactor, config, &progress))?, None),
+        Some((key, value, other)) => {
+            let other = Arc::clone(other);
+            let (report, side) =
+                pool.install(|| crowd_side_by_side(reactor, other, config, &progress))?;
+            (report, Some((*key, *value, side)))
+        }
+    };
     bar.finish_and_clear();
     let mut value = serde_json::to_value(&report)?;
     value["threads"] = threads.into();
+    if let Some((key, setting, side)) = &side {
+        let mut against = serde_json::to_value(side)?;
+        against["setting"] = (*key).into();
+        against["value"] = (*setting).into();
+        value["against"] = against;
+    }
+    let against_line = side.as_ref().map_or(String::new(), |(key, setting, side)| {
+        format!(
+            "\n  side by side with {key}={setting}: its frames took {:.3} s beside {:.3} s, ratio {:.3}; {} (pose hash {})",
+            side.other_seconds,
+            side.seconds,
+            side.ratio,
+            if side.same_bits { "the same bits" } else { "other bits" },
+            side.pose_hash
+        )
+    });
     crate::report(json, value, || {
         format!(
-            "{} actors, {} s at {} Hz on {threads} thread(s): real-time factor {:.2}\n  frame {:.2} ms p50, {:.2} ms p99 (60 Hz frame: 16.7 ms)\n  per-hit spike {:.2} ms p50, {:.2} ms p99 ({:.2} of a frame)\n  physics {:.2} ms per actor per simulated second (wall; the live world's steps {:.2}, the look-aheads beside them {:.2}); reacting {:.0} % of the time\n  hits {}, repeat hits {}, decisions {} ({} failed), got up {}, back to base {}, NaN {}, explosions {}, dropped {:.2} s\n  floating (raised over {:.0} cm): {} actor-frames ({:.2} %)\n  largest turn in a clip frame, reacting, from {:.1} s after a contact: p99 {:.1}°, over {:.0}° in {} actor-frames\n  standing on the head in the lookahead or blend: {} actor-frames\n  pose hash {}",
+            "{} actors, {} s at {} Hz on {threads} thread(s): real-time factor {:.2}\n  frame {:.2} ms p50, {:.2} ms p99 (60 Hz frame: 16.7 ms)\n  per-hit spike {:.2} ms p50, {:.2} ms p99 ({:.2} of a frame)\n  physics {:.2} ms per actor per simulated second (wall; the live world's steps {:.2}, the look-aheads beside them {:.2}); reacting {:.0} % of the time\n  hits {}, repeat hits {}, decisions {} ({} failed), got up {}, back to base {}, NaN {}, explosions {}, dropped {:.2} s\n  floating (raised over {:.0} cm): {} actor-frames ({:.2} %)\n  largest turn in a clip frame, reacting, from {:.1} s after a contact: p99 {:.1}°, over {:.0}° in {} actor-frames\n  standing on the head in the lookahead or blend: {} actor-frames\n  pose hash {}{against_line}",
             report.actors,
             report.seconds,
             config.frame_hz,

@@ -1300,3 +1300,86 @@ fn a_look_ahead_is_done_by_its_decision_and_the_same_however_its_steps_are_sprea
     assert_eq!(paced.track.frames, at_once.track.frames);
     assert_eq!(ahead.track.frames, at_once.track.frames);
 }
+
+#[test]
+fn a_setting_is_changed_by_its_path_and_a_bad_one_is_a_typed_error() {
+    let base = reactor().config.clone();
+    let c = base.with_setting("physics.solver_iterations", "3").unwrap();
+    assert_eq!(c.physics.solver_iterations, 3);
+    assert_eq!(c.foresight_physics, base.foresight_physics);
+    let c = base.with_setting("foresight_work_ahead", "false").unwrap();
+    assert!(!c.foresight_work_ahead);
+    assert!(base.foot_lock.is_some());
+    assert_eq!(
+        base.with_setting("foot_lock", "null").unwrap().foot_lock,
+        None
+    );
+    let c = base
+        .with_setting("search.bfgs_differences", "central")
+        .unwrap();
+    assert_eq!(
+        c.search.bfgs_differences,
+        recoil::response::bfgs::Differences::Central
+    );
+    for (key, value) in [
+        ("nope", "1"),
+        ("physics.nope", "1"),
+        ("physics.rate_hz", "fast"),
+        ("decide.deeper", "1"),
+    ] {
+        assert!(
+            matches!(
+                base.with_setting(key, value),
+                Err(RuntimeError::Setting { .. })
+            ),
+            "{key}={value}"
+        );
+    }
+    assert!(matches!(
+        base.with_setting("physics.rate_hz", "1e9"),
+        Err(RuntimeError::Config { .. })
+    ));
+}
+
+/// Two crowds side by side get the same hits: a setting that keeps the bits (work ahead off)
+/// gives the same poses every frame, one that changes the physics does not, and the first
+/// crowd is the plain run's.
+#[test]
+fn a_crowd_side_by_side_shares_its_hits_and_says_whether_the_bits_agree() {
+    use recoil::training::crowd::{CrowdConfig, crowd, crowd_side_by_side};
+    let config = CrowdConfig {
+        actors: 12,
+        seconds: 1.0,
+        seed: 3,
+        hit_rate: 3.0,
+        ..CrowdConfig::default()
+    };
+    let other = |key: &str, value: &str| {
+        let settings = reactor().config.with_setting(key, value).unwrap();
+        let selector = Box::new(recoil::runtime::DefaultSelector::new(1).unwrap());
+        Arc::new(Reactor::new(reactor().library.clone(), selector, settings).unwrap())
+    };
+    let plain = crowd(reactor(), &config, &|| {}).unwrap();
+    let (first, same) = crowd_side_by_side(
+        reactor(),
+        other("foresight_work_ahead", "false"),
+        &config,
+        &|| {},
+    )
+    .unwrap();
+    assert_eq!(first.pose_hash, plain.pose_hash);
+    assert!(same.same_bits);
+    assert_eq!(same.pose_hash, plain.pose_hash);
+    assert_eq!(same.stats.hits, plain.stats.hits);
+    assert!(plain.stats.hits >= 5, "{} hits", plain.stats.hits);
+    assert!(same.ratio.is_finite() && same.ratio > 0.0);
+    let (_, changed) = crowd_side_by_side(
+        reactor(),
+        other("physics.solver_iterations", "3"),
+        &config,
+        &|| {},
+    )
+    .unwrap();
+    assert!(!changed.same_bits);
+    assert_ne!(changed.pose_hash, plain.pose_hash);
+}

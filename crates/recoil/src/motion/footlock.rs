@@ -14,7 +14,7 @@ use glam::{Quat, Vec3};
 use serde::Serialize;
 
 /// Settings of the foot lock (defaults: the named constants below).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct FootLockConfig {
     /// The motion's foot is down while the lowest point of its shape is this close to the
     /// floor, m (height alone: a foot the motion skates along the floor, even fast, is the

@@ -21,7 +21,7 @@ use std::ops::RangeInclusive;
 
 /// PD gains of a joint group: `kp` in 1/s², `kd` in 1/s (they multiply I_eff in kg·m²), and
 /// the group's strength.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct Gains {
     pub kp: f32,
     pub kd: f32,
@@ -42,7 +42,7 @@ impl Gains {
 }
 
 /// Gains (and strength) per joint group.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct ControllerConfig {
     /// Waist, back, neck.
     pub spine: Gains,

@@ -172,7 +172,7 @@ impl RagdollHooks {
 }
 
 /// Physics settings. Defaults are named constants below.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PhysicsConfig {
     /// Physics steps per second (independent of clip rates).
     pub rate_hz: f32,

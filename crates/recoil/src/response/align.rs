@@ -43,7 +43,7 @@ pub enum AlignError {
 }
 
 /// Weights of the window error, documented defaults below.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WindowConfig {
     /// Window length W, frames.
     pub window: usize,
@@ -485,7 +485,7 @@ pub const DEFAULT_GRID_STRIDE: usize = 2;
 pub const DEFAULT_REFINED_STARTS: usize = 2;
 
 /// Knobs of [`optimised`].
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SearchConfig {
     /// Grid step on both axes, frames.
     pub grid_step: usize,

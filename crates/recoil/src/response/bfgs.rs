@@ -37,7 +37,7 @@ impl Default for BfgsConfig {
 }
 
 /// How [`minimize`] differences its numerical gradient.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Differences {
     /// (f(x + h) − f(x − h)) / 2h: two evaluations per variable.

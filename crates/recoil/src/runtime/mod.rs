@@ -80,6 +80,9 @@ pub enum RuntimeError {
         section: &'static str,
         setting: ScenarioError,
     },
+    /// A setting named by its path that [`ReactorConfig::with_setting`] cannot set.
+    #[error("reactor setting {key}: {reason}")]
+    Setting { key: String, reason: String },
     #[error("no actor with id {0} on this stage")]
     UnknownActor(u32),
     #[error("the stage already holds {0} actors, the most it allows")]

@@ -23,12 +23,12 @@ use crate::response::features::FeatureLayout;
 use crate::response::select::Selector;
 use crate::runtime::RuntimeError;
 use crate::runtime::foresight::Foresight;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::ops::RangeInclusive;
 use std::time::Instant;
 
 /// Settings of the runtime. Every field is a named, documented default below.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReactorConfig {
     /// The stage's physics (rate, solver, friction).
     pub physics: PhysicsConfig,
@@ -153,7 +153,7 @@ pub const DEFAULT_REHIT_BLEND_S: f32 = 0.1;
 /// is screened by the search's grid alone (its best grid point's D, no BFGS), and the
 /// `refined_entries` best of those get the whole optimised search; the best alignment of all
 /// is kept.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WidenConfig {
     /// Window error D above which the selector's choice is widened. See
     /// [`DEFAULT_WIDEN_ABOVE_ERROR`].
@@ -193,7 +193,7 @@ pub const DEFAULT_WIDEN_REFINED_ENTRIES: usize = 2;
 /// servos (holding its pose of the moment) and decides again from its state then, as after a
 /// contact without a striker; at most `max_deferrals` times per hit, after which the best
 /// alignment is taken.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DeferConfig {
     /// Window error D above which a decision is put off. See [`DEFAULT_DEFER_ABOVE_ERROR`].
     pub above_error: f32,
@@ -389,6 +389,39 @@ impl ReactorConfig {
         check_range("rehit_cooldown_s", self.rehit_cooldown_s, seconds)?;
         check_range("min_hit_speed", self.min_hit_speed, &MIN_HIT_SPEED_RANGE)?;
         check_range("max_ball_press", self.max_ball_press, &SETTING_LENGTH_RANGE)
+    }
+}
+
+impl ReactorConfig {
+    /// This config with one setting changed: `key` is its path (`foresight_work_ahead`,
+    /// `physics.solver_iterations`, `foot_lock.max_slide`), `value` its JSON (`false`, `3`,
+    /// `0.25`, `null` for an optional setting turned off; a bare word is a string, as for
+    /// `search.bfgs_differences=forward`). The result is validated
+    /// ([`ReactorConfig::validate`]).
+    pub fn with_setting(&self, key: &str, value: &str) -> Result<ReactorConfig, RuntimeError> {
+        let bad = |reason: String| RuntimeError::Setting {
+            key: key.to_string(),
+            reason,
+        };
+        let value: serde_json::Value = serde_json::from_str(value)
+            .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+        let mut root = serde_json::to_value(self).map_err(|e| bad(e.to_string()))?;
+        let mut at = &mut root;
+        for part in key.split('.') {
+            let serde_json::Value::Object(fields) = at else {
+                return Err(bad(format!(
+                    "`{part}` is below a setting that is off or has no parts (set that whole)"
+                )));
+            };
+            let names = fields.keys().cloned().collect::<Vec<_>>().join(", ");
+            at = fields
+                .get_mut(part)
+                .ok_or_else(|| bad(format!("no setting `{part}` here (there are: {names})")))?;
+        }
+        *at = value;
+        let config: ReactorConfig = serde_json::from_value(root).map_err(|e| bad(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
     }
 }
 

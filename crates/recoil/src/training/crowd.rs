@@ -8,7 +8,7 @@ use crate::library::BaseKind;
 use crate::motion::BodyTransform;
 use crate::physics::Ball;
 use crate::physics::simulate::EXPLOSION_SPEED;
-use crate::runtime::{ActorSpec, EventKind, Reactor, RuntimeError, Stage, StageStats};
+use crate::runtime::{ActorId, ActorSpec, EventKind, Reactor, RuntimeError, Stage, StageStats};
 use crate::training::evaluate::quantile;
 use crate::training::quality::{POP_FROM_S, frame_turn, targets};
 use glam::Vec3;
@@ -145,13 +145,91 @@ pub struct CrowdReport {
     pub pose_hash: String,
 }
 
+/// The crowd of [`crowd_side_by_side`] on the other reactor.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SideBySide {
+    /// Wall time of the first reactor's frames (its throws, pushes and `step`), s.
+    pub seconds: f64,
+    /// Wall time of the other reactor's frames, s.
+    pub other_seconds: f64,
+    /// `other_seconds / seconds`: above 1, the other reactor is slower.
+    pub ratio: f64,
+    /// The other crowd's counts.
+    pub stats: StageStats,
+    /// The other crowd's pose hash (as [`CrowdReport::pose_hash`]).
+    pub pose_hash: String,
+    /// Whether both crowds gave the same bits every frame.
+    pub same_bits: bool,
+}
+
+/// A throw or push of one frame, given to every stage of the run alike.
+#[derive(Clone, Copy, Debug)]
+enum Hit {
+    Push {
+        id: ActorId,
+        body: Body,
+        point: Vec3,
+        impulse: Vec3,
+    },
+    Throw {
+        id: ActorId,
+        ball: Ball,
+    },
+}
+
+/// `hits`, then one frame of `dt` s on `stage`; returns its wall time, s.
+fn play_frame(stage: &mut Stage, hits: &[Hit], dt: f32) -> Result<f64, RuntimeError> {
+    let t = Instant::now();
+    for hit in hits {
+        match *hit {
+            Hit::Push {
+                id,
+                body,
+                point,
+                impulse,
+            } => stage.push(id, body, point, impulse)?,
+            Hit::Throw { id, ball } => {
+                stage.throw_at(id, &ball)?;
+            }
+        }
+    }
+    stage.step(dt)?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
 /// Runs the crowd on `reactor`, calling `progress` after each frame.
 pub fn crowd(
     reactor: Arc<Reactor>,
     config: &CrowdConfig,
     progress: &dyn Fn(),
 ) -> Result<CrowdReport, RuntimeError> {
+    Ok(run(reactor, None, config, progress)?.0)
+}
+
+/// The crowd on `reactor` and, side by side in the same run, on `other` (the same library,
+/// some setting changed): both get the same throws and pushes (drawn from the first crowd's
+/// states), and each frame both stages step, in turns of which goes first. The machine's
+/// drift then falls on both alike, so their time ratio is measured even where whole runs vary
+/// by tens of percent. The report is the first crowd's (its real-time factor counts its own
+/// frames and the run's bookkeeping, not the other stage's frames).
+pub fn crowd_side_by_side(
+    reactor: Arc<Reactor>,
+    other: Arc<Reactor>,
+    config: &CrowdConfig,
+    progress: &dyn Fn(),
+) -> Result<(CrowdReport, SideBySide), RuntimeError> {
+    let (report, side) = run(reactor, Some(other), config, progress)?;
+    Ok((report, side.unwrap_or_default()))
+}
+
+fn run(
+    reactor: Arc<Reactor>,
+    other: Option<Arc<Reactor>>,
+    config: &CrowdConfig,
+    progress: &dyn Fn(),
+) -> Result<(CrowdReport, Option<SideBySide>), RuntimeError> {
     let mut stage = Stage::new(reactor);
+    let mut other = other.map(Stage::new);
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let side = (config.actors as f32).sqrt().ceil().max(1.0) as usize;
     let mut ids = Vec::with_capacity(config.actors);
@@ -168,12 +246,16 @@ pub fn crowd(
                 stage.reactor().base_index(base)?,
             ))
             .duration();
-        ids.push(stage.add_actor(&ActorSpec {
+        let spec = ActorSpec {
             base,
             position: Vec3::new(col as f32, 0.0, row as f32) * config.spacing,
             heading: rng.random_range(-std::f32::consts::PI..std::f32::consts::PI),
             phase: rng.random_range(0.0..duration * 0.9),
-        })?);
+        };
+        ids.push(stage.add_actor(&spec)?);
+        if let Some(o) = &mut other {
+            o.add_actor(&spec)?;
+        }
     }
     let frames = (config.seconds * config.frame_hz).round() as u64;
     let dt = 1.0 / config.frame_hz;
@@ -202,9 +284,13 @@ pub fn crowd(
     let mut last_contact = vec![f64::NEG_INFINITY; ids.len()];
     let mut turns = Vec::new();
     let mut pops = 0u64;
+    let mut hits = Vec::new();
+    let (mut own_s, mut other_s) = (0.0, 0.0);
+    let mut other_hash = Fnv1a::default();
+    let mut same_bits = true;
     let start = Instant::now();
-    for _ in 0..frames {
-        let t = Instant::now();
+    for frame in 0..frames {
+        hits.clear();
         for &id in &ids {
             let reacting = stage.actor(id)?.state() != crate::runtime::ActorState::Mocap;
             let p = if reacting {
@@ -222,7 +308,12 @@ pub fn crowd(
                 let angle = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
                 let impulse =
                     Vec3::new(angle.sin(), 0.1, angle.cos()) * rng.random_range(PUSH_IMPULSE_NS);
-                stage.push(id, body, point, impulse)?;
+                hits.push(Hit::Push {
+                    id,
+                    body,
+                    point,
+                    impulse,
+                });
             } else {
                 let ball = Ball {
                     mass: rng.random_range(BALL_MASS),
@@ -232,11 +323,23 @@ pub fn crowd(
                     target: targets[rng.random_range(0..targets.len())],
                     ..Ball::default()
                 };
-                stage.throw_at(id, &ball)?;
+                hits.push(Hit::Throw { id, ball });
             }
         }
-        stage.step(dt)?;
-        frame_ms.push(t.elapsed().as_secs_f64() * 1000.0);
+        let own = match &mut other {
+            Some(o) if frame % 2 == 1 => {
+                other_s += play_frame(o, &hits, dt)?;
+                play_frame(&mut stage, &hits, dt)?
+            }
+            Some(o) => {
+                let own = play_frame(&mut stage, &hits, dt)?;
+                other_s += play_frame(o, &hits, dt)?;
+                own
+            }
+            None => play_frame(&mut stage, &hits, dt)?,
+        };
+        own_s += own;
+        frame_ms.push(own * 1000.0);
         for e in stage.events() {
             match e.kind {
                 EventKind::Decided { spike_ms, .. } => hit_ms.push(spike_ms as f64),
@@ -274,13 +377,25 @@ pub fn crowd(
             past.push_back(*a.bodies());
         }
         hash.write(&stage.pose_hash().to_le_bytes());
+        if let Some(o) = &other {
+            other_hash.write(&o.pose_hash().to_le_bytes());
+            same_bits &= o.pose_hash() == stage.pose_hash();
+        }
         progress();
     }
-    let wall = start.elapsed().as_secs_f64();
+    let wall = start.elapsed().as_secs_f64() - other_s;
+    let side = other.map(|o| SideBySide {
+        seconds: own_s,
+        other_seconds: other_s,
+        ratio: other_s / own_s.max(1e-9),
+        stats: *o.stats(),
+        pose_hash: format!("{:016x}", other_hash.finish()),
+        same_bits,
+    });
     let s = *stage.stats();
     let decisions_ms: f64 = hit_ms.iter().sum();
     let actor_s = (config.actors as f64 * config.seconds as f64).max(1e-9);
-    Ok(CrowdReport {
+    let report = CrowdReport {
         actors: config.actors,
         seconds: config.seconds,
         frames,
@@ -301,7 +416,8 @@ pub fn crowd(
         inverted_frames: inverted,
         reacting_share: reacting as f64 / (frames as f64 * config.actors as f64).max(1.0),
         pose_hash: format!("{:016x}", hash.finish()),
-    })
+    };
+    Ok((report, side))
 }
 
 #[cfg(test)]
