@@ -155,6 +155,7 @@ pub struct SideBySide {
     /// `other_seconds / seconds`: above 1, the other reactor is slower.
     pub ratio: f64,
     /// The other crowd's counts.
+    #[serde(flatten)]
     pub stats: StageStats,
     /// The other crowd's pose hash (as [`CrowdReport::pose_hash`]).
     pub pose_hash: String,
