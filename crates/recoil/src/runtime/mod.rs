@@ -15,9 +15,11 @@
 //!   alignment) → lookahead → blend → reaction clip → recovery (a get-up when lying) → mocap.
 //!   A contact in any state restarts the reaction from the current bodies and velocities.
 //!
-//! Stepping allocates nothing in the steady state except inside rapier (contact manifolds of new
-//! contacts) and at decisions (the feature vector, the look-ahead world, the track's body
-//! data); the same inputs give the same bits on any number of threads.
+//! Stepping allocates nothing in the steady state except inside the physics engine (rapier for
+//! what is new — a pair of colliders coming close, a new manifold's solver contacts — and
+//! parry's contact manifolds against the ground) and at decisions (the feature vector, the
+//! look-ahead world, the track's body data); the same inputs give the same bits on any number
+//! of threads.
 //!
 //! Threads: while look-aheads run (the 0.2 s after each hit), a physics step runs the live
 //! world beside them, and them beside each other, on rayon's pool — the one `step` is called
