@@ -21,6 +21,13 @@ fn reactor() -> Arc<Reactor> {
     .clone()
 }
 
+/// The shipped reactor with one setting changed ([`recoil::runtime::ReactorConfig::with_setting`]).
+fn reactor_with(key: &str, value: &str) -> Arc<Reactor> {
+    let settings = reactor().config.with_setting(key, value).unwrap();
+    let selector = Box::new(recoil::runtime::DefaultSelector::new(1).unwrap());
+    Arc::new(Reactor::new(reactor().library.clone(), selector, settings).unwrap())
+}
+
 const FRAME: f32 = 1.0 / 60.0;
 
 /// The events of one actor over `seconds` of 60 Hz frames, and the largest distance any body
@@ -407,10 +414,7 @@ fn a_crowd_on_the_simd_servo_rows_gives_the_same_bits_on_one_and_two_threads() {
     assert_eq!(one.pose_hash, two.pose_hash);
     // Look-aheads kept to their pace (no work ahead on the idle core): the same bits again.
     let paced_only = {
-        let mut settings = reactor().config.clone();
-        settings.foresight_work_ahead = false;
-        let selector = Box::new(recoil::runtime::DefaultSelector::new(1).unwrap());
-        let r = Arc::new(Reactor::new(reactor().library.clone(), selector, settings).unwrap());
+        let r = reactor_with("foresight_work_ahead", "false");
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(2)
             .build()
@@ -1304,6 +1308,8 @@ fn a_look_ahead_is_done_by_its_decision_and_the_same_however_its_steps_are_sprea
 #[test]
 fn a_setting_is_changed_by_its_path_and_a_bad_one_is_a_typed_error() {
     let base = reactor().config.clone();
+    // Through JSON and back, every other setting is bit for bit what it was.
+    assert_eq!(base.with_setting("foresight_work_ahead", "true").unwrap(), base);
     let c = base.with_setting("physics.solver_iterations", "3").unwrap();
     assert_eq!(c.physics.solver_iterations, 3);
     assert_eq!(c.foresight_physics, base.foresight_physics);
@@ -1354,15 +1360,10 @@ fn a_crowd_side_by_side_shares_its_hits_and_says_whether_the_bits_agree() {
         hit_rate: 3.0,
         ..CrowdConfig::default()
     };
-    let other = |key: &str, value: &str| {
-        let settings = reactor().config.with_setting(key, value).unwrap();
-        let selector = Box::new(recoil::runtime::DefaultSelector::new(1).unwrap());
-        Arc::new(Reactor::new(reactor().library.clone(), selector, settings).unwrap())
-    };
     let plain = crowd(reactor(), &config, &|| {}).unwrap();
     let (first, same) = crowd_side_by_side(
         reactor(),
-        other("foresight_work_ahead", "false"),
+        reactor_with("foresight_work_ahead", "false"),
         &config,
         &|| {},
     )
@@ -1375,7 +1376,7 @@ fn a_crowd_side_by_side_shares_its_hits_and_says_whether_the_bits_agree() {
     assert!(same.ratio.is_finite() && same.ratio > 0.0);
     let (_, changed) = crowd_side_by_side(
         reactor(),
-        other("physics.solver_iterations", "3"),
+        reactor_with("physics.solver_iterations", "3"),
         &config,
         &|| {},
     )

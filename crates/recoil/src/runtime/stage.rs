@@ -1054,11 +1054,10 @@ fn refresh(actors: &mut [Actor], i: usize, key: u64, now: f64, cooldown: f64) {
 /// Every running look-ahead simulation (`running` of them) takes its share of this live step
 /// ([`Foresight::advance_paced`]); then, while the live step still runs (`live_done` unset)
 /// and [`crate::runtime::ReactorConfig::foresight_work_ahead`] allows, they work ahead
-/// ([`work_ahead`]). They are
-/// independent of one another and of the live world, and when a step runs never changes what
-/// it computes, so they run in parallel (rayon) — with the live world's step and with each
-/// other — with the same results on any number of threads. Returns the wall time they took,
-/// summed over threads, s.
+/// ([`work_ahead`]). They are independent of one another and of the live world, and when a
+/// step runs never changes what it computes, so they run in parallel (rayon) — with the live
+/// world's step and with each other — with the same results on any number of threads.
+/// Returns the wall time they took, summed over threads, s.
 fn advance_foresights(
     r: &Reactor,
     foresights: &mut [Option<Box<Foresight>>],
