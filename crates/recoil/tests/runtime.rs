@@ -1309,7 +1309,10 @@ fn a_look_ahead_is_done_by_its_decision_and_the_same_however_its_steps_are_sprea
 fn a_setting_is_changed_by_its_path_and_a_bad_one_is_a_typed_error() {
     let base = reactor().config.clone();
     // Through JSON and back, every other setting is bit for bit what it was.
-    assert_eq!(base.with_setting("foresight_work_ahead", "true").unwrap(), base);
+    assert_eq!(
+        base.with_setting("foresight_work_ahead", "true").unwrap(),
+        base
+    );
     let c = base.with_setting("physics.solver_iterations", "3").unwrap();
     assert_eq!(c.physics.solver_iterations, 3);
     assert_eq!(c.foresight_physics, base.foresight_physics);
