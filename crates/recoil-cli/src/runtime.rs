@@ -44,10 +44,11 @@ pub fn cmd_crowd(
             let Some((key, value)) = setting.split_once('=') else {
                 bail!("--against {setting}: expected SETTING=VALUE");
             };
-            let config = reactor.config.with_setting(key.trim(), value.trim())?;
+            let (key, value) = (key.trim(), value.trim());
+            let config = reactor.config.with_setting(key, value)?;
             let selector = Box::new(DefaultSelector::new(1)?);
             let other = Reactor::new(library.clone(), selector, config)?;
-            Some((key.trim(), value.trim(), Arc::new(other)))
+            Some((key, value, Arc::new(other)))
         }
     };
     let frames = (config.seconds * config.frame_hz).round() as u64;

@@ -377,10 +377,12 @@ fn run(
             }
             past.push_back(*a.bodies());
         }
-        hash.write(&stage.pose_hash().to_le_bytes());
+        let poses = stage.pose_hash();
+        hash.write(&poses.to_le_bytes());
         if let Some(o) = &other {
-            other_hash.write(&o.pose_hash().to_le_bytes());
-            same_bits &= o.pose_hash() == stage.pose_hash();
+            let other_poses = o.pose_hash();
+            other_hash.write(&other_poses.to_le_bytes());
+            same_bits &= other_poses == poses;
         }
         progress();
     }
